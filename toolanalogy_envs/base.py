@@ -1,0 +1,363 @@
+"""ToolEnv: the shared MuJoCo base of every ToolAnalogy task.
+
+The base owns what all tasks share: building the MjSpec (robot + fixtures + tool), the seeded
+reset, stepping with instability detection, keypoints in the world frame, headless rendering and
+point clouds. A task subclass supplies only its fixtures, its randomisation, its observation,
+its reward terms and its success test (see the hooks below).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium.utils import EzPickle
+
+from toolanalogy_envs.camera import depth_to_points
+from toolanalogy_envs.robots import robot_spec
+from toolanalogy_envs.scene import TOOL_BODY, TOOL_JOINT, add_tool_body, tool_geom_prefix
+from toolanalogy_envs.tool import Tool
+
+__all__ = ["ToolEnv", "resolve_tool"]
+
+_MAX_QVEL = 1e3  # [m/s or rad/s] any joint faster than this means the integration blew up
+
+
+def resolve_tool(tool: Tool | str | None, default: str, mass: float | None = None) -> Tool:
+    """Turn a Tool, a built-in or library name, a tool file path or None into a Tool.
+
+    Args:
+        tool: A :class:`Tool`; a name from :func:`toolanalogy_envs.tool_names`; a path to a
+            tool JSON file or to a mesh with a sidecar ``<stem>.json`` (see docs/tools.md); or
+            None for ``default``.
+        default: Name of the task's source tool.
+        mass: Optional mass override [kg].
+    """
+    from toolanalogy_envs.objects import load_tool_file, make_tool
+
+    if tool is None:
+        resolved = make_tool(default)
+    elif isinstance(tool, Tool):
+        resolved = tool
+    elif isinstance(tool, str):
+        looks_like_path = any(sep in tool for sep in ("/", "\\")) or "." in tool.rsplit("/", 1)[-1]
+        resolved = load_tool_file(tool) if looks_like_path else make_tool(tool)
+    else:
+        from toolanalogy_envs.errors import ToolError
+
+        raise ToolError(f"tool must be a Tool, a tool name or a file path, got {type(tool).__name__}")
+    return resolved if mass is None else resolved.with_mass(mass)
+
+
+class ToolEnv(gym.Env, EzPickle):
+    """Base class; see each task's docstring for its spec.
+
+    Subclass hooks (all required unless noted):
+        ``_add_fixtures(spec)``: add the task's static and dynamic objects and cameras.
+        ``_reset_task()``: randomise the scene from ``self.np_random``; place the tool with
+            :meth:`place_tool`.
+        ``_task_obs()``: the task part of the state observation, a flat float array.
+        ``_evaluate()``: a dict with at least ``is_success`` (bool) and task metrics.
+        ``_reward_terms(evaluation)``: ``{term: value}``, summed into the reward.
+        ``make_skill()``: the task's keypoint controller (used by :func:`rollout`).
+    Per-robot bases add the action space (``_apply_action``) and proprioception.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array", "depth_array"],
+                                          "render_fps": 25}
+    task_name: ClassVar[str] = ""
+    source_tool: ClassVar[str] = ""
+    robot: ClassVar[str] = ""
+    timestep: ClassVar[float] = 0.002  # [s] physics step
+    default_frame_skip: ClassVar[int] = 20  # physics steps per control step
+    render_camera: ClassVar[str] = "overview"
+    pointcloud_camera: ClassVar[str] = "overview"
+
+    def __init__(
+        self,
+        tool: Tool | str | None = None,
+        tool_mass: float | None = None,
+        render_mode: str | None = None,
+        obs_mode: str = "state",
+        width: int = 320,
+        height: int = 240,
+        pointcloud_size: int = 1024,
+        visual_meshes: bool | None = None,
+        frame_skip: int | None = None,
+    ) -> None:
+        EzPickle.__init__(self, tool, tool_mass, render_mode, obs_mode, width, height,
+                          pointcloud_size, visual_meshes, frame_skip)
+        from toolanalogy_envs.errors import ToolError
+
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ToolError(f"render_mode {render_mode!r} is not supported; use one of "
+                            f"{self.metadata['render_modes']} or None")
+        if obs_mode not in ("state", "pointcloud"):
+            raise ToolError(f"obs_mode {obs_mode!r} is not supported; use 'state' or 'pointcloud'")
+        self.tool = resolve_tool(tool, self.source_tool, tool_mass)
+        self.render_mode = render_mode
+        self.obs_mode = obs_mode
+        self.width, self.height = int(width), int(height)
+        self.pointcloud_size = int(pointcloud_size)
+        self.frame_skip = int(frame_skip or self.default_frame_skip)
+        visual = bool(render_mode) if visual_meshes is None else bool(visual_meshes)
+
+        t0 = time.perf_counter()
+        self.spec = self._build_spec(visual)
+        self.model = self.spec.compile()
+        self.data = mujoco.MjData(self.model)
+        self.build_time = time.perf_counter() - t0  # [s]
+        self._tool_body = self.model.body(TOOL_BODY).id
+        self._tool_qadr = self.model.jnt_qposadr[self.model.joint(TOOL_JOINT).id]
+        self._tool_vadr = self.model.jnt_dofadr[self.model.joint(TOOL_JOINT).id]
+        prefix = tool_geom_prefix()
+        self.tool_geom_ids = np.array([i for i in range(self.model.ngeom)
+                                       if (self.model.geom(i).name or "").startswith(prefix)])
+        self._renderer: mujoco.Renderer | None = None
+        self._unstable = False
+        self._cache_ids()
+        mujoco.mj_forward(self.model, self.data)
+        self.action_space = self._make_action_space()
+        self.observation_space = self._make_observation_space()
+
+    # ------------------------------------------------------------------ building
+    def _build_spec(self, visual: bool) -> mujoco.MjSpec:
+        spec = robot_spec(self.robot, visual=visual)
+        spec.option.timestep = self.timestep
+        spec.visual.global_.offwidth = max(self.width, 640)
+        spec.visual.global_.offheight = max(self.height, 480)
+        self._edit_robot(spec)
+        self._add_fixtures(spec)
+        add_tool_body(spec, self.tool)
+        return spec
+
+    def _edit_robot(self, spec: mujoco.MjSpec) -> None:
+        """Per-robot edits (sites, options); optional hook."""
+
+    def _cache_ids(self) -> None:
+        """Look up task model ids once; optional hook."""
+
+    def _add_fixtures(self, spec: mujoco.MjSpec) -> None:
+        raise NotImplementedError
+
+    # ------------------------------------------------------------------ tool state
+    def place_tool(self, xy: np.ndarray, yaw: float, surface_z: float) -> None:
+        """Put the tool at rest: frame origin over ``xy`` [m], rotated by ``yaw`` [rad] about z,
+        its lowest point on the surface at height ``surface_z`` [m], at rest."""
+        q = self.data.qpos
+        half = 0.5 * yaw
+        q[self._tool_qadr:self._tool_qadr + 3] = (xy[0], xy[1], surface_z + self.tool.rest_height())
+        q[self._tool_qadr + 3:self._tool_qadr + 7] = (np.cos(half), 0.0, 0.0, np.sin(half))
+        self.data.qvel[self._tool_vadr:self._tool_vadr + 6] = 0.0
+
+    def tool_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """Tool frame position (3,) [m] and rotation matrix (3, 3) in the world."""
+        return (self.data.xpos[self._tool_body].copy(),
+                self.data.xmat[self._tool_body].reshape(3, 3).copy())
+
+    def tool_keypoints_world(self) -> dict[str, np.ndarray]:
+        """Every tool keypoint (3,) [m] in the world frame."""
+        pos, rot = self.tool_pose()
+        return {k: rot @ v + pos for k, v in self.tool.keypoints.items()}
+
+    def tool_contacts(self, other_geoms: np.ndarray) -> int:
+        """Number of active contacts between the tool and any geom in ``other_geoms``."""
+        count = 0
+        tool = set(self.tool_geom_ids.tolist())
+        others = set(np.asarray(other_geoms).tolist())
+        for c in self.data.contact[: self.data.ncon]:
+            if (c.geom1 in tool and c.geom2 in others) or (c.geom2 in tool and c.geom1 in others):
+                count += 1
+        return count
+
+    # ------------------------------------------------------------------ gym API
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        mujoco.mj_resetData(self.model, self.data)
+        self._unstable = False
+        self._reset_robot()
+        self._reset_task()
+        mujoco.mj_forward(self.model, self.data)
+        self._after_reset()
+        obs = self._get_obs()
+        info = self._get_info(self._evaluate())
+        return obs, info
+
+    def _reset_robot(self) -> None:
+        """Put the robot in its home pose; optional hook."""
+
+    def _after_reset(self) -> None:
+        """Called after the reset state is final; optional hook."""
+
+    def step(self, action):
+        action = np.asarray(action, dtype=np.float64)
+        if action.shape != self.action_space.shape:
+            from toolanalogy_envs.errors import ToolAnalogyError
+
+            raise ToolAnalogyError(f"action has shape {action.shape}, expected "
+                                   f"{self.action_space.shape}")
+        if not self._unstable:
+            self._apply_action(np.clip(action, -1.0, 1.0))
+            self.physics_step(self.frame_skip)
+        evaluation = self._evaluate()
+        terms = self._reward_terms(evaluation)
+        reward = float(sum(terms.values()))
+        info = self._get_info(evaluation)
+        info["reward_terms"] = terms
+        terminated = bool(self._unstable or evaluation.get("failed", False))
+        obs = self._get_obs()
+        if self.render_mode is not None:
+            info["render"] = None  # rendering happens on demand through render()
+        return obs, reward, terminated, False, info
+
+    def physics_step(self, n: int = 1) -> bool:
+        """Advance the physics ``n`` steps; returns False (and flags instability) on blow-up."""
+        if self._unstable:
+            return False
+        for _ in range(n):
+            mujoco.mj_step(self.model, self.data)
+        if not self._is_stable():
+            self._unstable = True
+            return False
+        return True
+
+    def _is_stable(self) -> bool:
+        d = self.data
+        if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
+            return False
+        return bool(np.all(np.isfinite(d.qpos)) and np.all(np.abs(d.qvel) < _MAX_QVEL))
+
+    @property
+    def unstable(self) -> bool:
+        """True once the simulation has blown up in this episode."""
+        return self._unstable
+
+    def evaluate(self) -> dict[str, Any]:
+        """The task's success test and metrics for the current state."""
+        return self._get_info(self._evaluate())
+
+    def _get_info(self, evaluation: dict[str, Any]) -> dict[str, Any]:
+        info = dict(evaluation)
+        info["is_success"] = bool(evaluation.get("is_success", False)) and not self._unstable
+        info["unstable"] = self._unstable
+        return info
+
+    # ------------------------------------------------------------------ observations
+    def _make_observation_space(self) -> gym.Space:
+        state = self._state_obs()
+        box = gym.spaces.Box(-np.inf, np.inf, shape=state.shape, dtype=np.float64)
+        if self.obs_mode == "state":
+            return box
+        cloud = gym.spaces.Box(-np.inf, np.inf, shape=(self.pointcloud_size, 3), dtype=np.float32)
+        return gym.spaces.Dict({"state": box, "pointcloud": cloud})
+
+    def _state_obs(self) -> np.ndarray:
+        kps = self.tool_keypoints_world()
+        pos, rot = self.tool_pose()
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, rot.ravel())
+        parts = [self._robot_obs(), pos, quat, kps["grasp"], kps["contact"], self._task_obs()]
+        obs = np.concatenate([np.asarray(p, dtype=np.float64).ravel() for p in parts])
+        return np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0)
+
+    def _get_obs(self):
+        state = self._state_obs()
+        if self.obs_mode == "state":
+            return state
+        return {"state": state, "pointcloud": self.pointcloud(self.pointcloud_size)}
+
+    def _robot_obs(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def _task_obs(self) -> np.ndarray:
+        raise NotImplementedError
+
+    # ------------------------------------------------------------------ rendering
+    def _get_renderer(self) -> mujoco.Renderer:
+        if self._renderer is None:
+            self._renderer = mujoco.Renderer(self.model, self.height, self.width)
+        return self._renderer
+
+    def _scene_option(self) -> mujoco.MjvOption:
+        opt = mujoco.MjvOption()
+        opt.geomgroup[:] = 1
+        return opt
+
+    def render(self):
+        """An (h, w, 3) uint8 image or an (h, w) float32 depth map [m], by ``render_mode``."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called with render_mode=None; pass render_mode='rgb_array'")
+            return None
+        return self.render_camera_image(self.render_camera, depth=self.render_mode == "depth_array")
+
+    def render_camera_image(self, camera: str | int, *, depth: bool = False,
+                            segmentation: bool = False) -> np.ndarray:
+        """Render one camera: rgb (h, w, 3) uint8, depth (h, w) [m] or segmentation (h, w) geom ids."""
+        renderer = self._get_renderer()
+        if depth:
+            renderer.enable_depth_rendering()
+        elif segmentation:
+            renderer.enable_segmentation_rendering()
+        try:
+            renderer.update_scene(self.data, camera=camera, scene_option=self._scene_option())
+            image = renderer.render()
+        finally:
+            renderer.disable_depth_rendering()
+            renderer.disable_segmentation_rendering()
+        if segmentation:
+            ids = image[..., 0].astype(np.int64)
+            ids[image[..., 1] != mujoco.mjtObj.mjOBJ_GEOM] = -1
+            return ids
+        return image.copy()
+
+    def pointcloud(self, n: int | None = None, *, camera: str | None = None,
+                   tool_only: bool = False) -> np.ndarray:
+        """World-frame points (n, 3) [m] back-projected from a depth render of a fixed camera.
+
+        Args:
+            n: Number of points (sampled from ``self.np_random`` without replacement, padded by
+                repetition when fewer are visible); None keeps all.
+            camera: Camera name; defaults to the task's point-cloud camera.
+            tool_only: Keep only pixels that see the tool (segmentation render).
+        """
+        camera = camera or self.pointcloud_camera
+        depth = self.render_camera_image(camera, depth=True)
+        mask = depth < self.model.stat.extent * 10
+        if tool_only:
+            seg = self.render_camera_image(camera, segmentation=True)
+            mask &= np.isin(seg, self.tool_geom_ids)
+        points = depth_to_points(depth, self.model, self.data, camera, mask).astype(np.float32)
+        if n is None:
+            return points
+        if len(points) == 0:
+            return np.zeros((n, 3), dtype=np.float32)
+        idx = self.np_random.choice(len(points), size=n, replace=len(points) < n)
+        return points[np.sort(idx)]
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    # ------------------------------------------------------------------ hooks with defaults
+    def _make_action_space(self) -> gym.Space:
+        raise NotImplementedError
+
+    def _apply_action(self, action: np.ndarray) -> None:
+        raise NotImplementedError
+
+    def _reset_task(self) -> None:
+        raise NotImplementedError
+
+    def _evaluate(self) -> dict[str, Any]:
+        raise NotImplementedError
+
+    def _reward_terms(self, evaluation: dict[str, Any]) -> dict[str, float]:
+        raise NotImplementedError
+
+    def make_skill(self):
+        """The task's keypoint controller, an object with ``run() -> dict``."""
+        raise NotImplementedError

@@ -1,0 +1,238 @@
+"""PandaToolEnv: the per-robot base of the Franka Panda table-top tasks (pull, scoop).
+
+The Panda comes from MuJoCo Menagerie unchanged in its physics: position actuators with
+force limits of 87 N m (joints 1-4) and 12 N m (joints 5-7), a tendon-driven gripper with a
+100 N force limit and an opening of 0-8 cm. We stiffen the gripper servo (keeping its force limit) and add
+gravity compensation of the arm's own links through the actuators (see the functions below).
+The robot's base (link0) stands on the table top,
+which is the plane z = 0, and faces +x.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import ClassVar
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+
+from toolanalogy_envs.base import ToolEnv
+from toolanalogy_envs.ik import MinkIK
+from toolanalogy_envs.robots import robot_spec
+
+__all__ = ["PANDA_HOME", "PandaToolEnv", "panda_ik"]
+
+PANDA_HOME = np.array([0.0, 0.0, 0.0, -1.57079, 0.0, 1.57079, -0.7853])  # [rad] Menagerie "home"
+TCP_OFFSET = 0.1034  # [m] from the hand frame to the point between the fingertip pads
+GRIPPER_CTRL_OPEN = 255.0  # Menagerie maps ctrl 0..255 to 0..4 cm per finger
+GRIPPER_KP = 10000.0  # [N/m] stiffened gripper servo gain (Menagerie: 100); see _stiffen_gripper
+GRIPPER_KD = 100.0  # [N s/m]
+MAX_GRIPPER_WIDTH = 0.08  # [m]
+_POS_STEP = 0.02  # [m] TCP translation per control step at |action| = 1
+_ROT_STEP = 0.1  # [rad] TCP rotation per control step at |action| = 1
+_TABLE_HALF = (0.85, 0.8, 0.025)  # [m] table half-sizes
+_TABLE_CENTER = (0.55, 0.0, -0.025)  # [m]
+
+
+def _stiffen_gripper(spec: mujoco.MjSpec) -> None:
+    """Stiffen the gripper servo; keep Menagerie's 100 N force limit and its 0-255 mapping.
+
+    Menagerie's gripper is a position servo of 100 N/m on the finger tendon: closed on a 2.4 cm
+    shaft it squeezes with about 1 N, too little to hold even a 0.33 kg stick, while the real
+    Franka hand holds a commanded grasp force (70 N continuous). With 10 kN/m the closed
+    command saturates at the unchanged 100 N force limit on anything wider than about 2 cm, so
+    the grasp force is the force limit, and slip or payload failures come from it.
+    """
+    act = spec.actuator("actuator8")
+    act.gainprm[0] = GRIPPER_KP * 0.04 / GRIPPER_CTRL_OPEN
+    act.biasprm[0:3] = [0.0, -GRIPPER_KP, -GRIPPER_KD]
+
+
+JOINT_TORQUE_LIMITS = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)  # [N m] Franka / Menagerie
+
+
+def _compensate_gravity(spec: mujoco.MjSpec) -> None:
+    """Compensate the arm's own weight through its actuators, as Franka's controller does.
+
+    Without it the position servos sag by about a centimetre under the links' weight. The
+    compensation torque is routed through the actuators (``actuatorgravcomp``) and each joint's
+    total actuation is clamped to the Franka torque limits, so compensation never adds torque
+    beyond the real robot's: the weight of a tool still loads the same limited joints.
+    """
+    for body in spec.bodies:
+        if body.name != "world":
+            body.gravcomp = 1.0
+    for i, limit in enumerate(JOINT_TORQUE_LIMITS, start=1):
+        joint = spec.joint(f"joint{i}")
+        joint.actgravcomp = True
+        joint.actfrclimited = True
+        joint.actfrcrange = [-limit, limit]
+
+
+def _add_tcp_site(spec: mujoco.MjSpec) -> None:
+    hand = spec.body("hand")
+    hand.add_site(name="tcp", pos=[0.0, 0.0, TCP_OFFSET], size=[0.005, 0.005, 0.005],
+                  rgba=[1, 0, 0, 0.5], group=4)
+
+
+@functools.lru_cache(maxsize=1)
+def _ik_model() -> mujoco.MjModel:
+    spec = robot_spec("panda")
+    _add_tcp_site(spec)
+    return spec.compile()
+
+
+def panda_ik() -> MinkIK:
+    """A mink IK solver for the Panda's TCP site on a robot-only model (9 qpos: arm + fingers)."""
+    posture = np.concatenate([PANDA_HOME, [0.04, 0.04]])
+    return MinkIK(_ik_model(), "tcp", "site", posture=posture, orientation_cost=0.5,
+                  posture_cost=1e-2)
+
+
+class PandaToolEnv(ToolEnv):
+    """Shared parts of the Panda tasks; see :class:`~toolanalogy_envs.tasks.pull.ToolPullEnv`.
+
+    Action (7,) in [-1, 1], applied every control step (``frame_skip * timestep`` = 0.04 s):
+
+    ====  ===========================================  =================
+    idx   meaning                                      scale
+    ====  ===========================================  =================
+    0-2   TCP target translation, world x, y, z        0.02 m per step
+    3-5   TCP target rotation, world axis-angle        0.1 rad per step
+    6     gripper: -1 closes fully, +1 opens to 8 cm   absolute command
+    ====  ===========================================  =================
+
+    The TCP target is integrated from the deltas and tracked through one damped-least-squares
+    IK step per control step; the joint position actuators then follow it under their force
+    limits.
+
+    Proprioception (22,): arm joint angles (7) [rad], arm joint velocities (7) [rad/s],
+    gripper opening (1) [m], TCP position (3) [m], TCP orientation quaternion (4).
+    """
+
+    robot: ClassVar[str] = "panda"
+    table_half: ClassVar[tuple[float, float, float]] = _TABLE_HALF
+    table_center: ClassVar[tuple[float, float, float]] = _TABLE_CENTER
+
+    # ------------------------------------------------------------------ building
+    def _edit_robot(self, spec: mujoco.MjSpec) -> None:
+        _add_tcp_site(spec)
+        _stiffen_gripper(spec)
+        _compensate_gravity(spec)
+        table = spec.worldbody.add_body(name="table", pos=list(self.table_center))
+        table.add_geom(name="table_top", type=mujoco.mjtGeom.mjGEOM_BOX,
+                       size=list(self.table_half), rgba=[0.62, 0.5, 0.38, 1.0],
+                       friction=[0.6, 0.005, 0.0001])
+        spec.worldbody.add_light(name="key", pos=[0.5, -0.5, 2.0], dir=[0, 0.3, -1],
+                                 diffuse=[0.7, 0.7, 0.7])
+        spec.worldbody.add_camera(name="overview", pos=[1.9, -1.2, 1.3],
+                                  xyaxes=[0.55, 0.835, 0.0, -0.37, 0.24, 0.9], fovy=45)
+
+    def _cache_ids(self) -> None:
+        m = self.model
+        self._arm_qadr = np.array([m.jnt_qposadr[m.joint(f"joint{i}").id] for i in range(1, 8)])
+        self._arm_vadr = np.array([m.jnt_dofadr[m.joint(f"joint{i}").id] for i in range(1, 8)])
+        self._finger_qadr = np.array([m.jnt_qposadr[m.joint(f"finger_joint{i}").id]
+                                      for i in (1, 2)])
+        self._tcp = m.site("tcp").id
+        self._arm_act = np.array([m.actuator(f"actuator{i}").id for i in range(1, 8)])
+        self._grip_act = m.actuator("actuator8").id
+        self._ctrl_lo = m.actuator_ctrlrange[self._arm_act, 0]
+        self._ctrl_hi = m.actuator_ctrlrange[self._arm_act, 1]
+        self.table_geom = m.geom("table_top").id
+        self.finger_geom_ids = np.array([g for g in range(m.ngeom)
+                                         if m.body(m.geom_bodyid[g]).name in
+                                         ("left_finger", "right_finger")])
+        self.robot_geom_ids = np.array([g for g in range(m.ngeom) if m.geom_bodyid[g] != 0
+                                        and m.body(m.geom_bodyid[g]).rootid
+                                        == m.body("link0").rootid])
+        self._jac_pos = np.zeros((3, m.nv))
+        self._jac_rot = np.zeros((3, m.nv))
+        self._target_pos = np.zeros(3)
+        self._target_rot = np.eye(3)
+
+    def _reset_robot(self) -> None:
+        self.data.qpos[self._arm_qadr] = PANDA_HOME
+        self.data.qpos[self._finger_qadr] = 0.04
+        self.data.ctrl[self._arm_act] = PANDA_HOME
+        self.data.ctrl[self._grip_act] = GRIPPER_CTRL_OPEN
+
+    def _after_reset(self) -> None:
+        self._target_pos, self._target_rot = self.tcp_pose()
+
+    # ------------------------------------------------------------------ action
+    def _make_action_space(self) -> gym.Space:
+        return gym.spaces.Box(-1.0, 1.0, shape=(7,), dtype=np.float32)
+
+    def _apply_action(self, action: np.ndarray) -> None:
+        self._target_pos = self._target_pos + _POS_STEP * action[:3]
+        rotvec = _ROT_STEP * action[3:6]
+        delta = np.empty(9)
+        quat = np.empty(4)
+        mujoco.mju_axisAngle2Quat(quat, rotvec / (np.linalg.norm(rotvec) + 1e-12),
+                                  float(np.linalg.norm(rotvec)))
+        mujoco.mju_quat2Mat(delta, quat)
+        self._target_rot = delta.reshape(3, 3) @ self._target_rot
+        # Keep the target within a box around the robot so it cannot wind up unreachably far.
+        self._target_pos = np.clip(self._target_pos, (-0.3, -0.9, 0.0), (1.0, 0.9, 1.2))
+        self.set_arm_target(self._dls_step(self._target_pos, self._target_rot))
+        self.set_gripper((action[6] + 1.0) / 2.0)
+
+    def _dls_step(self, pos: np.ndarray, rot: np.ndarray, damping: float = 0.05) -> np.ndarray:
+        """One damped-least-squares IK step towards a TCP pose; returns arm targets (7,) [rad]."""
+        m, d = self.model, self.data
+        mujoco.mj_jacSite(m, d, self._jac_pos, self._jac_rot, self._tcp)
+        jac = np.vstack([self._jac_pos[:, self._arm_vadr], self._jac_rot[:, self._arm_vadr]])
+        cur_pos, cur_rot = self.tcp_pose()
+        err_rot = np.empty(3)
+        quat_err = np.empty(4)
+        mujoco.mju_mat2Quat(quat_err, (rot @ cur_rot.T).ravel())
+        mujoco.mju_quat2Vel(err_rot, quat_err, 1.0)
+        err = np.concatenate([pos - cur_pos, err_rot])
+        dq = jac.T @ np.linalg.solve(jac @ jac.T + damping**2 * np.eye(6), err)
+        return self.arm_qpos() + dq
+
+    # ------------------------------------------------------------------ low-level API (skills)
+    def set_arm_target(self, q: np.ndarray) -> None:
+        """Joint position targets (7,) [rad] for the arm actuators (clipped to their ranges)."""
+        self.data.ctrl[self._arm_act] = np.clip(q, self._ctrl_lo, self._ctrl_hi)
+
+    def set_gripper(self, opening: float) -> None:
+        """Gripper command: 0 closes fully, 1 opens to 8 cm."""
+        self.data.ctrl[self._grip_act] = float(np.clip(opening, 0.0, 1.0)) * GRIPPER_CTRL_OPEN
+
+    def arm_qpos(self) -> np.ndarray:
+        """Arm joint angles (7,) [rad]."""
+        return self.data.qpos[self._arm_qadr].copy()
+
+    def ik_qpos(self) -> np.ndarray:
+        """The IK model's configuration (9,) for the current state: arm (7) and fingers (2)."""
+        return np.concatenate([self.arm_qpos(), self.data.qpos[self._finger_qadr]])
+
+    def tcp_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """TCP position (3,) [m] and rotation (3, 3) in the world; its z points along the fingers."""
+        return (self.data.site_xpos[self._tcp].copy(),
+                self.data.site_xmat[self._tcp].reshape(3, 3).copy())
+
+    def grip_width(self) -> float:
+        """Distance between the fingers [m] (0 to 0.08)."""
+        return float(self.data.qpos[self._finger_qadr].sum())
+
+    def tool_in_gripper(self) -> bool:
+        """True when both fingers touch the tool."""
+        tool = set(self.tool_geom_ids.tolist())
+        m = self.model
+        touching = set()
+        for c in self.data.contact[: self.data.ncon]:
+            for a, b in ((c.geom1, c.geom2), (c.geom2, c.geom1)):
+                if a in tool and b in set(self.finger_geom_ids.tolist()):
+                    touching.add(m.body(m.geom_bodyid[b]).name)
+        return len(touching) == 2
+
+    def _robot_obs(self) -> np.ndarray:
+        pos, rot = self.tcp_pose()
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, rot.ravel())
+        return np.concatenate([self.arm_qpos(), self.data.qvel[self._arm_vadr], [self.grip_width()],
+                               pos, quat])
