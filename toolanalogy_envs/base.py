@@ -73,6 +73,7 @@ class ToolEnv(gym.Env, EzPickle):
     robot: ClassVar[str] = ""
     timestep: ClassVar[float] = 0.002  # [s] physics step
     default_frame_skip: ClassVar[int] = 20  # physics steps per control step
+    tool_torsional_friction: ClassVar[float] = 0.01  # [m] torsional friction of tool contacts
     render_camera: ClassVar[str] = "overview"
     pointcloud_camera: ClassVar[str] = "overview"
 
@@ -131,7 +132,7 @@ class ToolEnv(gym.Env, EzPickle):
         spec.visual.global_.offheight = max(self.height, 480)
         self._edit_robot(spec)
         self._add_fixtures(spec)
-        add_tool_body(spec, self.tool)
+        add_tool_body(spec, self.tool, torsional_friction=self.tool_torsional_friction)
         return spec
 
     def _edit_robot(self, spec: mujoco.MjSpec) -> None:

@@ -117,9 +117,16 @@ class PandaToolEnv(ToolEnv):
 
     # ------------------------------------------------------------------ building
     def _edit_robot(self, spec: mujoco.MjSpec) -> None:
+        # A pinch grasp holds by friction: elliptic cones with a high impedance ratio keep a
+        # held tool from creeping in the fingers (with pyramidal cones it slowly slides out).
+        spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+        spec.option.impratio = 20.0
         _add_tcp_site(spec)
         _stiffen_gripper(spec)
         _compensate_gravity(spec)
+        for name in ("left_finger", "right_finger"):  # stiff pads: see scene.add_tool_body
+            for geom in spec.body(name).geoms:
+                geom.solref = [0.01, 1.0]
         table = spec.worldbody.add_body(name="table", pos=list(self.table_center))
         table.add_geom(name="table_top", type=mujoco.mjtGeom.mjGEOM_BOX,
                        size=list(self.table_half), rgba=[0.62, 0.5, 0.38, 1.0],

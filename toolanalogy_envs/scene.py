@@ -38,6 +38,7 @@ def add_tool_body(
     rgba: Sequence[float] = (0.55, 0.35, 0.2, 1.0),
     condim: int = 4,
     torsional_friction: float = 0.01,
+    solref: Sequence[float] = (0.01, 1.0),
 ) -> mujoco.MjsBody:
     """Add a tool as a (free) rigid body with its collision geoms and geometric inertia.
 
@@ -51,6 +52,8 @@ def add_tool_body(
         rgba: Colour.
         condim: Contact dimensionality (4 adds torsional friction, which a pinch grasp needs).
         torsional_friction: Torsional friction coefficient [m], about a finger pad's contact radius.
+        solref: Contact (time constant [s], damping ratio). Stiffer than MuJoCo's default 0.02 s
+            so a 100 N pinch does not sink fingertip pads centimetres into a thin handle.
 
     Returns:
         The new body.
@@ -67,7 +70,7 @@ def add_tool_body(
     for i, shape in enumerate(tool.collision_shapes()):
         kwargs = dict(name=f"{tool_geom_prefix(body)}{i}", type=_GEOM_TYPES[shape.kind],
                       rgba=list(rgba), friction=[tool.friction, torsional_friction, 0.0001], condim=condim,
-                      pos=list(shape.pos), quat=list(shape.quat))
+                      pos=list(shape.pos), quat=list(shape.quat), solref=list(solref))
         if shape.kind == "mesh":
             mesh_name = f"{body}_hull{i}"
             spec.add_mesh(name=mesh_name, uservert=np.asarray(shape.vertices, dtype=np.float64).ravel())

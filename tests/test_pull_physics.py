@@ -1,0 +1,230 @@
+"""Tests for tasks/pull.py and skills/pull.py: the pulling outcome comes from the physics.
+
+Each tool runs the keypoint skill on seeds 0-9 once per module (shared by the assertions).
+Every failure test names its physical cause and checks a measured metric that shows it, so
+a variant that fails for another reason (or succeeds) is caught.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import trimesh
+
+import toolanalogy_envs as te
+from toolanalogy_envs.skills.pull import PullSkill, handle_axis, tool_surface_points
+from toolanalogy_envs.tasks.pull import REACH_RADIUS, ToolPullEnv
+
+SEEDS = range(10)
+ENV_ID = "ToolPull-v0"
+
+
+def _rollouts(tool: str, mass: float | None = None) -> list[te.RolloutResult]:
+    return [te.rollout(ENV_ID, tool, seed=s, mass=mass) for s in SEEDS]
+
+
+def _failures(results: list[te.RolloutResult]) -> list[te.RolloutResult]:
+    return [r for r in results if not r.success and not r.unstable]
+
+
+@pytest.fixture(scope="module")
+def hockey() -> list[te.RolloutResult]:
+    return _rollouts("hockey_stick")
+
+
+@pytest.fixture(scope="module")
+def short_shaft() -> list[te.RolloutResult]:
+    return _rollouts("pull_short_shaft_stick")
+
+
+@pytest.fixture(scope="module")
+def straight_rod() -> list[te.RolloutResult]:
+    return _rollouts("pull_straight_rod")
+
+
+@pytest.fixture(scope="module")
+def heavy() -> list[te.RolloutResult]:
+    return _rollouts("hockey_stick", mass=6.0)
+
+
+@pytest.fixture(scope="module")
+def thick_handle() -> list[te.RolloutResult]:
+    return _rollouts("pull_thick_handle_stick")
+
+
+# ---------------------------------------------------------------------- the source tool
+def test_hockey_stick_pulls_the_puck_into_reach_on_at_least_8_of_10_seeds(hockey):
+    wins = [r for r in hockey if r.success]
+    assert len(wins) >= 8, [r.metrics["puck_radius"] for r in hockey]
+    for r in wins:
+        assert r.metrics["puck_radius"] <= REACH_RADIUS
+        assert r.metrics["puck_pulled"] > 0.2  # [m] it started 0.95-1.05 m out
+        assert r.metrics["tool_held_ever"]
+        assert r.metrics["contact_beyond_puck"] > 0.0  # the blade really got behind it
+        assert r.metrics["lift_clearance"] > 0.05  # the fingers carried the stick clear
+
+
+def test_the_source_stick_hangs_nearly_level_in_a_friction_grasp(hockey):
+    # The grip is real friction: a few degrees of droop, the fingers on a 2.4 cm shaft.
+    for r in hockey:
+        assert abs(r.metrics["tool_tilt"]) < 5.0  # [deg]
+        assert 0.018 < r.metrics["grasp_width"] < 0.0245  # [m]
+
+
+def test_rollouts_report_wall_and_sim_time(hockey):
+    for r in hockey:
+        assert r.wall_time > 0 and r.sim_time > 1.0
+        assert not r.unstable
+
+
+# ---------------------------------------------------------------------- counterfactual tools
+def test_a_10_cm_shaft_is_too_short_to_put_the_blade_behind_the_puck(short_shaft):
+    # The arm stretches as far as it can, but the contact keypoint stays on the robot's side
+    # of the puck, so the pull moves nothing.
+    short = [r for r in _failures(short_shaft) if r.metrics["contact_beyond_puck"] < 0.0]
+    assert len(short) >= 8, [r.metrics["contact_beyond_puck"] for r in short_shaft]
+    for r in short:
+        assert r.metrics["tool_held_ever"]  # it was grasped and carried: reach is the cause
+        assert r.metrics["puck_pulled"] < 0.05  # [m]
+
+
+def test_a_straight_rod_without_a_blade_slides_past_the_puck(straight_rod):
+    # The rod's tip gets behind the puck and the rod is held, but with no blade across the
+    # pulling direction nothing hooks the puck: it is at most nudged aside.
+    slid = [r for r in _failures(straight_rod)
+            if r.metrics["contact_beyond_puck"] > 0.0 and r.metrics["tool_held_ever"]]
+    assert len(slid) >= 8, [r.metrics for r in straight_rod]
+    for r in slid:
+        assert r.metrics["puck_pulled"] < 0.05  # [m]
+
+
+def test_a_6_kg_stick_turns_in_the_grasp_and_never_leaves_the_table(heavy, hockey):
+    # Its weight moment about the grasp (~16 N m) beats the fingers' friction and the 12 N m
+    # wrist: the stick pivots in the fingers and its blade stays on the table.
+    assert all(r.mass == pytest.approx(6.0) for r in heavy)
+    dropped = [r for r in _failures(heavy)
+               if r.metrics["lift_clearance"] < 0.01 and r.metrics["tool_tilt"] > 10.0]
+    assert len(dropped) >= 8, [(r.metrics["lift_clearance"], r.metrics["tool_tilt"]) for r in heavy]
+    for r in dropped:
+        assert not r.metrics["tool_held_ever"]
+        assert r.metrics["puck_pulled"] < 0.05  # [m]
+    # The same geometry at 0.33 kg is lifted clear: mass alone makes the difference.
+    assert min(r.metrics["lift_clearance"] for r in hockey) > 0.05
+
+
+def test_a_handle_thicker_than_the_open_gripper_cannot_be_grasped(thick_handle):
+    # A 10 cm shaft does not fit between fingers that open to 8 cm: they come down on top of
+    # it (guarded descent stops on contact), close over it and lift nothing.
+    tool = te.make_tool("pull_thick_handle_stick")
+    assert 2 * tool.assembly.parts["shaft"].shape.radius > 0.08
+    missed = [r for r in _failures(thick_handle)
+              if r.metrics["descent_blocked"] and r.metrics["lift_clearance"] < 0.01]
+    assert len(missed) >= 8, [r.metrics for r in thick_handle]
+    for r in missed:
+        assert not r.metrics["tool_held_ever"]
+        assert r.metrics["puck_displacement"] < 0.05  # [m]
+
+
+# ---------------------------------------------------------------------- no tool use, no success
+@pytest.fixture(scope="module")
+def env() -> ToolPullEnv:
+    env = gym.make(ENV_ID).unwrapped
+    yield env
+    env.close()
+
+
+def test_the_skill_with_an_open_hand_never_holds_the_tool_and_never_succeeds(env):
+    for seed in range(3):
+        env.reset(seed=seed)
+        metrics = PullSkill(env, grasp=False).run()
+        info = env.evaluate()
+        assert not info["is_success"]
+        assert not info["tool_held_ever"]
+        assert metrics["lift_clearance"] < 0.01  # [m] the tool stayed on the table
+
+
+def test_zero_actions_never_move_the_puck_and_never_succeed(env):
+    zero = np.zeros(env.action_space.shape)
+    for seed in range(3):
+        env.reset(seed=seed)
+        start = env.puck_start
+        for _ in range(50):
+            _, _, terminated, _, info = env.step(zero)
+            assert not info["is_success"]
+            assert not terminated
+        assert info["puck_displacement"] < 1e-3  # [m]
+        np.testing.assert_allclose(env.puck_pose()[0][:2], start[:2], atol=1e-3)
+
+
+def test_a_puck_put_inside_the_reach_line_by_hand_is_no_success(env):
+    # Success needs tool use: the puck inside the line and moved, but no tool was ever held.
+    env.reset(seed=0)
+    q = env.data.qpos
+    q[env._puck_qadr:env._puck_qadr + 2] = (0.5, 0.0)
+    env.physics_step(10)
+    info = env.evaluate()
+    assert info["puck_in_reach"] and info["puck_displacement"] > 0.4
+    assert not info["is_success"]
+
+
+# ---------------------------------------------------------------------- RL interface
+def test_reward_terms_add_up_to_the_reward_and_are_documented(env):
+    env.reset(seed=1)
+    rng = np.random.default_rng(1)
+    for _ in range(10):
+        _, reward, _, _, info = env.step(rng.uniform(-1, 1, env.action_space.shape))
+        terms = info["reward_terms"]
+        assert set(terms) == {"reach", "hold", "place", "pull", "success"}
+        assert reward == pytest.approx(sum(terms.values()))
+        for name in terms:
+            assert f"``{name}``" in ToolPullEnv.__doc__
+
+
+def test_observation_holds_puck_pose_and_world_keypoints_at_the_documented_indices(env):
+    obs, _ = env.reset(seed=2)
+    assert obs.shape == (45,)
+    kps = env.tool_keypoints_world()
+    np.testing.assert_allclose(obs[29:32], kps["grasp"])
+    np.testing.assert_allclose(obs[32:35], kps["contact"])
+    np.testing.assert_allclose(obs[35:38], env.puck_pose()[0])
+    np.testing.assert_allclose(obs[22:25], env.tool_pose()[0])
+
+
+def test_reset_draws_puck_and_tool_within_their_10_cm_squares(env):
+    lay = env.layout
+    for seed in range(20):
+        env.reset(seed=seed)
+        puck = env.puck_pose()[0]
+        tool = env.tool_pose()[0]
+        assert np.all(np.abs(puck[:2] - lay.puck_center) <= lay.placement_half_range + 1e-9)
+        assert np.all(np.abs(tool[:2] - lay.tool_center) <= lay.placement_half_range + 1e-9)
+        assert np.hypot(*puck[:2]) > 0.9  # beyond the arm's ~0.8 m top-down reach
+
+
+def test_the_same_seed_gives_the_same_skill_rollout():
+    a = te.rollout(ENV_ID, "hockey_stick", seed=4)
+    b = te.rollout(ENV_ID, "hockey_stick", seed=4)
+    assert a.success == b.success
+    assert a.metrics == b.metrics
+
+
+# ---------------------------------------------------------------------- the tool and the skill
+def test_hockey_stick_matches_its_spec():
+    tool = te.make_tool("hockey_stick")
+    assert tool.mass == pytest.approx(0.33)
+    assert set(tool.parts) == {"shaft", "blade"}
+    shaft, blade = tool.assembly.parts["shaft"].shape, tool.assembly.parts["blade"].shape
+    assert shaft.length + blade.size[0] == pytest.approx(0.62)
+    assert blade.size[0] == pytest.approx(0.2)
+    assert tool.keypoints["grasp"][0] < 0.1  # near the shaft's free end
+    contact = [tool.keypoints["contact"]]
+    _, distance, _ = trimesh.proximity.closest_point(tool.parts["blade"], contact)
+    assert distance[0] < 1e-6  # the contact keypoint lies on the blade's face
+
+
+def test_handle_axis_follows_the_shaft_even_when_the_shaft_is_thick():
+    for name in ("hockey_stick", "pull_thick_handle_stick", "pull_straight_rod"):
+        tool = te.make_tool(name)
+        axis = handle_axis(tool_surface_points(tool), tool.keypoints["grasp"])
+        assert abs(axis[0]) > 0.99, (name, axis)
