@@ -22,29 +22,37 @@ import time
 import numpy as np
 
 
-def _step_overhead(env_id: str, steps: int) -> tuple[float, float, float]:
+def _step_overhead(env_id: str, steps: int, blocks: int = 7) -> tuple[float, float, float]:
+    """Per control step: env.step time, raw mj_step x frame_skip time, and their ratio.
+
+    Both replay the same physics (same reset, zero action, so the same actuator targets), in
+    interleaved blocks; the fastest block of each is kept, which filters out the noise of a
+    shared machine.
+    """
     import gymnasium as gym
     import mujoco
 
     env = gym.make(env_id).unwrapped
-    env.reset(seed=0)
     action = np.zeros(env.action_space.shape)
-    for _ in range(10):
-        env.step(action)
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        env.step(action)
-    env_time = (time.perf_counter() - t0) / steps
-    env.reset(seed=0)
-    model, data = env.model, env.data
-    for _ in range(10 * env.frame_skip):
-        mujoco.mj_step(model, data)
-    t0 = time.perf_counter()
-    for _ in range(steps * env.frame_skip):
-        mujoco.mj_step(model, data)
-    raw_time = (time.perf_counter() - t0) / steps
+    per_block = max(1, steps // blocks)
+    env_best = raw_best = np.inf
+    for _ in range(blocks):
+        env.reset(seed=0)
+        t0 = time.perf_counter()
+        for _ in range(per_block):
+            env.step(action)
+        env_best = min(env_best, (time.perf_counter() - t0) / per_block)
+        env.reset(seed=0)
+        env.step(action)  # the same targets as the env run
+        model, data = env.model, env.data
+        env.reset(seed=0)
+        n = per_block * env.frame_skip
+        t0 = time.perf_counter()
+        for _ in range(n):
+            mujoco.mj_step(model, data)
+        raw_best = min(raw_best, (time.perf_counter() - t0) / per_block)
     env.close()
-    return env_time, raw_time, env_time / raw_time
+    return env_best, raw_best, env_best / raw_best
 
 
 def _new_mesh_tool(seed: int):

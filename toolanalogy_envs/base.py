@@ -117,6 +117,11 @@ class ToolEnv(gym.Env, EzPickle):
         prefix = tool_geom_prefix()
         self.tool_geom_ids = np.array([i for i in range(self.model.ngeom)
                                        if (self.model.geom(i).name or "").startswith(prefix)])
+        self.is_tool_geom = np.zeros(self.model.ngeom, dtype=bool)  # lookup table by geom id
+        self.is_tool_geom[self.tool_geom_ids] = True
+        self._kp_names = tuple(self.tool.keypoints)
+        self._kp_local = np.array([self.tool.keypoints[k] for k in self._kp_names])  # (k, 3)
+        self._obs_kp = np.array([self._kp_names.index("grasp"), self._kp_names.index("contact")])
         self._renderer: mujoco.Renderer | None = None
         self._unstable = False
         self._cache_ids()
@@ -161,18 +166,24 @@ class ToolEnv(gym.Env, EzPickle):
 
     def tool_keypoints_world(self) -> dict[str, np.ndarray]:
         """Every tool keypoint (3,) [m] in the world frame."""
-        pos, rot = self.tool_pose()
-        return {k: rot @ v + pos for k, v in self.tool.keypoints.items()}
+        points = self._keypoints_world_array()
+        return dict(zip(self._kp_names, points, strict=True))
+
+    def _keypoints_world_array(self) -> np.ndarray:
+        """Keypoints (k, 3) [m] in the world frame, in ``self._kp_names`` order."""
+        rot = self.data.xmat[self._tool_body].reshape(3, 3)
+        return self._kp_local @ rot.T + self.data.xpos[self._tool_body]
 
     def tool_contacts(self, other_geoms: np.ndarray) -> int:
         """Number of active contacts between the tool and any geom in ``other_geoms``."""
-        count = 0
-        tool = set(self.tool_geom_ids.tolist())
-        others = set(np.asarray(other_geoms).tolist())
-        for c in self.data.contact[: self.data.ncon]:
-            if (c.geom1 in tool and c.geom2 in others) or (c.geom2 in tool and c.geom1 in others):
-                count += 1
-        return count
+        ncon = self.data.ncon
+        if ncon == 0:
+            return 0
+        pairs = self.data.contact.geom[:ncon]
+        is_other = np.zeros(self.model.ngeom, dtype=bool)
+        is_other[np.asarray(other_geoms, dtype=int)] = True
+        t0, t1 = self.is_tool_geom[pairs[:, 0]], self.is_tool_geom[pairs[:, 1]]
+        return int(np.count_nonzero((t0 & is_other[pairs[:, 1]]) | (t1 & is_other[pairs[:, 0]])))
 
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -218,8 +229,7 @@ class ToolEnv(gym.Env, EzPickle):
         """Advance the physics ``n`` steps; returns False (and flags instability) on blow-up."""
         if self._unstable:
             return False
-        for _ in range(n):
-            mujoco.mj_step(self.model, self.data)
+        mujoco.mj_step(self.model, self.data, n)
         if not self._is_stable():
             self._unstable = True
             return False
@@ -227,9 +237,12 @@ class ToolEnv(gym.Env, EzPickle):
 
     def _is_stable(self) -> bool:
         d = self.data
+        # MuJoCo resets the state itself on a bad acceleration, so its warning counter is the
+        # reliable sign; the velocity bound catches blow-ups before they reach that point.
         if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
             return False
-        return bool(np.all(np.isfinite(d.qpos)) and np.all(np.abs(d.qvel) < _MAX_QVEL))
+        peak = float(np.max(np.abs(d.qvel)))
+        return peak < _MAX_QVEL  # NaN compares False
 
     @property
     def unstable(self) -> bool:
@@ -256,13 +269,13 @@ class ToolEnv(gym.Env, EzPickle):
         return gym.spaces.Dict({"state": box, "pointcloud": cloud})
 
     def _state_obs(self) -> np.ndarray:
-        kps = self.tool_keypoints_world()
-        pos, rot = self.tool_pose()
-        quat = np.empty(4)
-        mujoco.mju_mat2Quat(quat, rot.ravel())
-        parts = [self._robot_obs(), pos, quat, kps["grasp"], kps["contact"], self._task_obs()]
-        obs = np.concatenate([np.asarray(p, dtype=np.float64).ravel() for p in parts])
-        return np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0)
+        kps = self._keypoints_world_array()[self._obs_kp].ravel()
+        body = self._tool_body
+        obs = np.concatenate([self._robot_obs(), self.data.xpos[body], self.data.xquat[body], kps,
+                              self._task_obs()])
+        if not np.isfinite(obs).all():  # only after a blow-up; keep observations finite
+            obs = np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0)
+        return obs
 
     def _get_obs(self):
         state = self._state_obs()

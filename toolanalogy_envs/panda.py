@@ -31,6 +31,8 @@ GRIPPER_KD = 100.0  # [N s/m]
 MAX_GRIPPER_WIDTH = 0.08  # [m]
 _POS_STEP = 0.02  # [m] TCP translation per control step at |action| = 1
 _ROT_STEP = 0.1  # [rad] TCP rotation per control step at |action| = 1
+_TARGET_LO = np.array([-0.3, -0.9, 0.0])  # [m] box the RL TCP target is kept in
+_TARGET_HI = np.array([1.0, 0.9, 1.2])  # [m]
 _TABLE_HALF = (0.85, 0.8, 0.025)  # [m] table half-sizes
 _TABLE_CENTER = (0.55, 0.0, -0.025)  # [m]
 
@@ -154,10 +156,15 @@ class PandaToolEnv(ToolEnv):
         self.robot_geom_ids = np.array([g for g in range(m.ngeom) if m.geom_bodyid[g] != 0
                                         and m.body(m.geom_bodyid[g]).rootid
                                         == m.body("link0").rootid])
-        self._jac_pos = np.zeros((3, m.nv))
-        self._jac_rot = np.zeros((3, m.nv))
+        self._jac = np.zeros((6, m.nv))
+        self._err6 = np.zeros(6)
+        self._quat_tmp = np.zeros(4)
+        self._quat_tmp2 = np.zeros(4)
+        self._quat_obs = np.zeros(4)
+        self.is_finger_geom = np.zeros(m.ngeom, dtype=bool)
+        self.is_finger_geom[self.finger_geom_ids] = True
         self._target_pos = np.zeros(3)
-        self._target_rot = np.eye(3)
+        self._target_quat = np.array([1.0, 0.0, 0.0, 0.0])
 
     def _reset_robot(self) -> None:
         self.data.qpos[self._arm_qadr] = PANDA_HOME
@@ -166,48 +173,54 @@ class PandaToolEnv(ToolEnv):
         self.data.ctrl[self._grip_act] = GRIPPER_CTRL_OPEN
 
     def _after_reset(self) -> None:
-        self._target_pos, self._target_rot = self.tcp_pose()
+        self._target_pos = self.data.site_xpos[self._tcp].copy()
+        mujoco.mju_mat2Quat(self._target_quat, self.data.site_xmat[self._tcp])
 
     # ------------------------------------------------------------------ action
     def _make_action_space(self) -> gym.Space:
         return gym.spaces.Box(-1.0, 1.0, shape=(7,), dtype=np.float32)
 
     def _apply_action(self, action: np.ndarray) -> None:
-        self._target_pos = self._target_pos + _POS_STEP * action[:3]
-        rotvec = _ROT_STEP * action[3:6]
-        delta = np.empty(9)
-        quat = np.empty(4)
-        mujoco.mju_axisAngle2Quat(quat, rotvec / (np.linalg.norm(rotvec) + 1e-12),
-                                  float(np.linalg.norm(rotvec)))
-        mujoco.mju_quat2Mat(delta, quat)
-        self._target_rot = delta.reshape(3, 3) @ self._target_rot
+        pos = self._target_pos
+        pos += _POS_STEP * action[:3]
         # Keep the target within a box around the robot so it cannot wind up unreachably far.
-        self._target_pos = np.clip(self._target_pos, (-0.3, -0.9, 0.0), (1.0, 0.9, 1.2))
-        self.set_arm_target(self._dls_step(self._target_pos, self._target_rot))
+        np.minimum(np.maximum(pos, _TARGET_LO, out=pos), _TARGET_HI, out=pos)
+        rotvec = action[3:6]
+        norm = float(np.sqrt(rotvec @ rotvec))
+        if norm > 1e-9:
+            delta = self._quat_tmp
+            mujoco.mju_axisAngle2Quat(delta, rotvec / norm, _ROT_STEP * norm)
+            mujoco.mju_mulQuat(self._target_quat, delta, self._target_quat.copy())
+        self.set_arm_target(self._dls_step(pos, self._target_quat))
         self.set_gripper((action[6] + 1.0) / 2.0)
 
-    def _dls_step(self, pos: np.ndarray, rot: np.ndarray, damping: float = 0.05) -> np.ndarray:
-        """One damped-least-squares IK step towards a TCP pose; returns arm targets (7,) [rad]."""
+    def _dls_step(self, pos: np.ndarray, quat: np.ndarray, damping: float = 0.05) -> np.ndarray:
+        """One damped-least-squares IK step towards a TCP pose (position (3,) [m], quaternion
+        (4,)); returns arm joint targets (7,) [rad]."""
         m, d = self.model, self.data
-        mujoco.mj_jacSite(m, d, self._jac_pos, self._jac_rot, self._tcp)
-        jac = np.vstack([self._jac_pos[:, self._arm_vadr], self._jac_rot[:, self._arm_vadr]])
-        cur_pos, cur_rot = self.tcp_pose()
-        err_rot = np.empty(3)
-        quat_err = np.empty(4)
-        mujoco.mju_mat2Quat(quat_err, (rot @ cur_rot.T).ravel())
-        mujoco.mju_quat2Vel(err_rot, quat_err, 1.0)
-        err = np.concatenate([pos - cur_pos, err_rot])
-        dq = jac.T @ np.linalg.solve(jac @ jac.T + damping**2 * np.eye(6), err)
-        return self.arm_qpos() + dq
+        mujoco.mj_jacSite(m, d, self._jac[:3], self._jac[3:], self._tcp)
+        jac = self._jac[:, self._arm_vadr]
+        cur = self._quat_tmp2
+        mujoco.mju_mat2Quat(cur, d.site_xmat[self._tcp])
+        mujoco.mju_negQuat(cur, cur)
+        err_q = self._quat_tmp
+        mujoco.mju_mulQuat(err_q, quat, cur)
+        err = self._err6
+        err[:3] = pos - d.site_xpos[self._tcp]
+        mujoco.mju_quat2Vel(err[3:], err_q, 1.0)
+        gram = jac @ jac.T
+        gram.flat[::7] += damping**2
+        dq = jac.T @ np.linalg.solve(gram, err)
+        return d.qpos[self._arm_qadr] + dq
 
     # ------------------------------------------------------------------ low-level API (skills)
     def set_arm_target(self, q: np.ndarray) -> None:
         """Joint position targets (7,) [rad] for the arm actuators (clipped to their ranges)."""
-        self.data.ctrl[self._arm_act] = np.clip(q, self._ctrl_lo, self._ctrl_hi)
+        self.data.ctrl[self._arm_act] = np.minimum(np.maximum(q, self._ctrl_lo), self._ctrl_hi)
 
     def set_gripper(self, opening: float) -> None:
         """Gripper command: 0 closes fully, 1 opens to 8 cm."""
-        self.data.ctrl[self._grip_act] = float(np.clip(opening, 0.0, 1.0)) * GRIPPER_CTRL_OPEN
+        self.data.ctrl[self._grip_act] = min(max(float(opening), 0.0), 1.0) * GRIPPER_CTRL_OPEN
 
     def arm_qpos(self) -> np.ndarray:
         """Arm joint angles (7,) [rad]."""
@@ -228,18 +241,20 @@ class PandaToolEnv(ToolEnv):
 
     def tool_in_gripper(self) -> bool:
         """True when both fingers touch the tool."""
-        tool = set(self.tool_geom_ids.tolist())
-        m = self.model
-        touching = set()
-        for c in self.data.contact[: self.data.ncon]:
-            for a, b in ((c.geom1, c.geom2), (c.geom2, c.geom1)):
-                if a in tool and b in set(self.finger_geom_ids.tolist()):
-                    touching.add(m.body(m.geom_bodyid[b]).name)
-        return len(touching) == 2
+        ncon = self.data.ncon
+        if ncon == 0:
+            return False
+        pairs = self.data.contact.geom[:ncon]
+        t0, t1 = self.is_tool_geom[pairs[:, 0]], self.is_tool_geom[pairs[:, 1]]
+        other = np.where(t0, pairs[:, 1], pairs[:, 0])[t0 ^ t1]
+        fingers = other[self.is_finger_geom[other]]
+        return len(set(self.model.geom_bodyid[fingers].tolist())) == 2
 
     def _robot_obs(self) -> np.ndarray:
-        pos, rot = self.tcp_pose()
-        quat = np.empty(4)
-        mujoco.mju_mat2Quat(quat, rot.ravel())
-        return np.concatenate([self.arm_qpos(), self.data.qvel[self._arm_vadr], [self.grip_width()],
-                               pos, quat])
+        d = self.data
+        quat = self._quat_obs
+        mujoco.mju_mat2Quat(quat, d.site_xmat[self._tcp])
+        q = d.qpos
+        return np.concatenate([q[self._arm_qadr], d.qvel[self._arm_vadr],
+                               (q[self._finger_qadr[0]] + q[self._finger_qadr[1]],),
+                               d.site_xpos[self._tcp], quat])

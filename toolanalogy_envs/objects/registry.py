@@ -22,6 +22,9 @@ __all__ = ["ToolEntry", "load_tool_file", "make_tool", "register_tool", "tool_en
 # Modules whose import registers tools. Add new object modules here.
 _OBJECT_MODULES = (
     "toolanalogy_envs.objects.sources",
+    "toolanalogy_envs.objects.library_pull",
+    "toolanalogy_envs.objects.library_scoop",
+    "toolanalogy_envs.objects.library_reach",
 )
 
 

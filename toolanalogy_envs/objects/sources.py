@@ -275,7 +275,7 @@ def reach_small_top_stand() -> Tool:
 
 
 def pedestal_assembly(top: float = 0.40, top_thickness: float = 0.03, post: float = 0.04,
-                      height: float = 0.30) -> Assembly:
+                      height: float = 0.20) -> Assembly:
     """A pedestal stand: a square top plate on one narrow square post, footprint at the origin.
 
     Parts: ``post`` (root, a Box standing on the floor) and ``top`` (a Box plate centred on
@@ -299,7 +299,8 @@ def pedestal_assembly(top: float = 0.40, top_thickness: float = 0.03, post: floa
 
 @register_tool("reach_tipping_stand", tasks=("reach",), role="variant")
 def reach_tipping_stand() -> Tool:
-    """Test variant: a tall, narrow-footprint stand, 30 cm high: a 40 x 40 cm top on a 4 x 4 cm
-    post, 3 kg. Spot's front feet land 8 cm behind the post's axis and tip it over."""
+    """Test variant: a narrow-footprint pedestal stand as high as the step box (20 cm): the same
+    40 x 40 cm top, but on one 4 x 4 cm post, 3 kg. It stands on its own; Spot's front feet land
+    8 cm behind the post's axis and tip it over."""
     return Tool.from_assembly(pedestal_assembly(), mass=_STEP_BOX_MASS,
                               name="reach_tipping_stand", friction=0.8)

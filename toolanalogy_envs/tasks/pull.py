@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any, ClassVar
 
 import mujoco
@@ -258,13 +259,13 @@ class ToolPullEnv(PandaToolEnv):
         if ncon == 0:
             return False
         pairs = self.data.contact.geom[:ncon]
-        tool_first = np.isin(pairs[:, 0], self._tool_set)
-        tool_second = np.isin(pairs[:, 1], self._tool_set)
+        tool_first = self.is_tool_geom[pairs[:, 0]]
+        tool_second = self.is_tool_geom[pairs[:, 1]]
         other = np.where(tool_first, pairs[:, 1], pairs[:, 0])[tool_first ^ tool_second]
         if np.any(other == self.table_geom):
             return False
-        bodies = self.model.geom_bodyid[other[np.isin(other, self._finger_set)]]
-        return len(np.unique(bodies)) == 2
+        bodies = self.model.geom_bodyid[other[self.is_finger_geom[other]]]
+        return len(set(bodies.tolist())) == 2
 
     # ------------------------------------------------------------------ task state
     def puck_pose(self) -> tuple[np.ndarray, np.ndarray]:
@@ -311,13 +312,15 @@ class ToolPullEnv(PandaToolEnv):
 
     def _reward_terms(self, evaluation: dict[str, Any]) -> dict[str, float]:
         w = self.reward_weights
-        kps = self.tool_keypoints_world()
-        tcp, _ = self.tcp_pose()
+        kps = self._keypoints_world_array()
+        grasp, contact = kps[self._obs_kp[0]], kps[self._obs_kp[1]]
+        tcp = self.data.site_xpos[self._tcp]
         held = self.tool_held()
+        to_grasp, to_place = tcp - grasp, contact - self.behind_puck_point()
         return {
-            "reach": 0.0 if held else -w.reach * float(np.linalg.norm(tcp - kps["grasp"])),
+            "reach": 0.0 if held else -w.reach * math.sqrt(to_grasp @ to_grasp),
             "hold": w.hold if held else 0.0,
-            "place": -w.place * float(np.linalg.norm(kps["contact"] - self.behind_puck_point())),
+            "place": -w.place * math.sqrt(to_place @ to_place),
             "pull": w.pull * float(evaluation["puck_pulled"]),
             "success": w.success if evaluation["is_success"] else 0.0,
         }
