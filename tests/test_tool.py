@@ -206,3 +206,6 @@ def test_tools_pickle_with_their_hash():
     tool = Tool.from_trimesh(_rod_mesh(), mass=0.3, keypoints=KEYPOINTS)
     clone = pickle.loads(pickle.dumps(tool))
     assert clone.content_hash == tool.content_hash
+    # A clone must stay fully usable: edits re-validate keypoints against the mesh.
+    assert clone.with_mass(1.0).mass == 1.0
+    assert pickle.loads(pickle.dumps(clone.with_mass(2.0))).with_mass(3.0).mass == 3.0

@@ -270,9 +270,32 @@ class Tool:
                 "keypoints": {k: v.round(4).tolist() for k, v in self.keypoints.items()},
                 "parts": sorted(self.parts), "friction": self.friction}
 
+    def __getstate__(self) -> dict:
+        # Meshes travel as plain geometry: a pickled trimesh carries caches (a spatial index)
+        # that do not survive the round trip.
+        state = dict(self.__dict__)
+        state["mesh"] = _mesh_state(self.mesh)
+        state["parts"] = {k: _mesh_state(v) for k, v in self.parts.items()}
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        state = dict(state)
+        state["mesh"] = _mesh_from_state(state["mesh"])
+        state["parts"] = {k: _mesh_from_state(v) for k, v in state["parts"].items()}
+        self.__dict__.update(state)
+
     def __repr__(self) -> str:
         ext = "x".join(f"{e:.3f}" for e in self.extent)
         return f"Tool({self.name!r}, mass={self.mass:.3f} kg, extent={ext} m, parts={sorted(self.parts)})"
+
+
+def _mesh_state(mesh: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray]:
+    return (np.asarray(mesh.vertices).copy(), np.asarray(mesh.faces).copy())
+
+
+def _mesh_from_state(state: tuple[np.ndarray, np.ndarray]) -> trimesh.Trimesh:
+    vertices, faces = state
+    return trimesh.Trimesh(vertices=vertices, faces=faces, process=False)
 
 
 def _validate_mesh(mesh: trimesh.Trimesh, name: str) -> None:
