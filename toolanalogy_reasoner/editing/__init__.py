@@ -1,0 +1,62 @@
+"""The semantic part editor (ParSEL's role): named edit programs on a tool's parts.
+
+A :class:`Feature` edits one part (or the whole tool) along a documented physical range with a
+slider in [-1, 1], and measures its value back from the edited geometry. Edits propagate
+through the part tree: children stay attached and keypoints ride with their parts.
+
+* :func:`features_for` gives a source tool's features under the paper's names;
+* :func:`edit` applies several features at once;
+* :func:`feature_from_request` turns a suggester's request into a feature, and
+  :func:`editability_report` counts the requests the editor must refuse;
+* :func:`contact_gaps` checks that parts still touch their parents.
+"""
+
+from toolanalogy_reasoner.editing.editor import (
+    EditabilityReport,
+    contact_gaps,
+    edit,
+    editability_report,
+    feature_from_request,
+    features_for,
+    generic_features,
+)
+from toolanalogy_reasoner.editing.features import (
+    GEOMETRIC_OPERATIONS,
+    OPERATIONS,
+    PHYSICAL_OPERATIONS,
+    Constraints,
+    EditError,
+    Feature,
+    apply_features,
+    part_frames,
+)
+from toolanalogy_reasoner.editing.programs import (
+    EDIT_SYNONYMS,
+    SOURCE_PROGRAMS,
+    FeatureSpec,
+    ToolProgram,
+    parse_request,
+)
+
+__all__ = [
+    "EDIT_SYNONYMS",
+    "GEOMETRIC_OPERATIONS",
+    "OPERATIONS",
+    "PHYSICAL_OPERATIONS",
+    "SOURCE_PROGRAMS",
+    "Constraints",
+    "EditError",
+    "EditabilityReport",
+    "Feature",
+    "FeatureSpec",
+    "ToolProgram",
+    "apply_features",
+    "contact_gaps",
+    "edit",
+    "editability_report",
+    "feature_from_request",
+    "features_for",
+    "generic_features",
+    "parse_request",
+    "part_frames",
+]
