@@ -168,16 +168,17 @@ def scoop_flat_scraper() -> Tool:
 
 @register_tool("scoop_thick_handle_spoon", tasks=("scoop",), role="variant")
 def scoop_thick_handle_spoon() -> Tool:
-    """Test variant: the wooden spoon with a 9 cm round handle, wider than the 8 cm gripper, 50 g."""
-    handle = Part("handle", Cylinder(radius=0.045, length=_SPOON_HANDLE[0]))
+    """Test variant: the wooden spoon with a 9 cm wide, 3 cm thick handle (the gripper opens
+    8 cm), 50 g."""
+    handle = Part("handle", Box((_SPOON_HANDLE[0], 0.09, 0.03)))
     return Tool.from_assembly(_spoon_assembly(handle, *_SPOON_HEAD), mass=_SPOON_MASS,
                               name="scoop_thick_handle_spoon", friction=0.8)
 
 
 @register_tool("scoop_heavy_spoon", tasks=("scoop",), role="variant")
 def scoop_heavy_spoon() -> Tool:
-    """Test variant: the wooden spoon's geometry at 3 kg (a solid-metal replica)."""
-    return wooden_spoon().with_mass(3.0).with_name("scoop_heavy_spoon")
+    """Test variant: the wooden spoon's geometry at 5 kg, beyond the Panda wrist's 12 N m."""
+    return wooden_spoon().with_mass(5.0).with_name("scoop_heavy_spoon")
 
 # --- reach: step_box and variants (owned by the reach task) ----------------------------------
 
@@ -289,7 +290,8 @@ def pedestal_assembly(top: float = 0.40, top_thickness: float = 0.03, post: floa
         height: Overall height [m].
     """
     post_height = height - top_thickness
-    post_part = Part("post", Box((post, post, post_height)), offset=(-post / 2, 0.0, post_height / 2))
+    post_part = Part("post", Box((post, post, post_height)),
+                     offset=(-post / 2, 0.0, post_height / 2))
     top_part = Part("top", Box((top, top, top_thickness)), parent="post", anchor=(0.5, 0.0, 1.0),
                     offset=(-top / 2, 0.0, top_thickness / 2))
     return Assembly([post_part, top_part],
