@@ -119,15 +119,17 @@ def _spoon_assembly(handle: Part, head_length: float, head_width: float, depth: 
         head_length, head_width, depth, thickness: :class:`BowlShell` dimensions [m].
         grasp: Where along the handle the ``grasp`` keypoint sits, as a fraction of its length.
     """
-    import numpy as np
+    import math
 
     length, _, half_z = handle.shape.half_widths
     drop = depth + thickness  # [m] head underside below the handle axis when level
     pitch = 0.0
     for _ in range(30):  # fixed point of sin(a) * length + cos(a) * half_z = drop
-        pitch = float(np.arcsin(np.clip((drop - np.cos(pitch) * half_z) / length, -1.0, 1.0)))
+        pitch = math.asin(min(1.0, max(-1.0, (drop - math.cos(pitch) * half_z) / length)))
     root = Part(handle.name, handle.shape, None, rpy=(0.0, -pitch, 0.0))
-    head = Part("head", BowlShell(head_length, head_width, depth, thickness), "handle",
+    # 4 x 4 convex slabs keep the head's curvature and cost less per candy contact (and per
+    # compile) than the default 6 x 6; the spoon scoops the same number of candies with both.
+    head = Part("head", BowlShell(head_length, head_width, depth, thickness, cells=4), "handle",
                 anchor=(1.0, 0.0, 0.0), rpy=(0.0, pitch, 0.0))
     return Assembly([root, head], {"grasp": ("handle", (grasp, 0.0, 0.0)),
                                    "contact": ("head", (1.0, 0.0, 0.0))})
@@ -135,7 +137,7 @@ def _spoon_assembly(handle: Part, head_length: float, head_width: float, depth: 
 
 @register_tool("wooden_spoon", tasks=("scoop",), role="source")
 def wooden_spoon() -> Tool:
-    """A wooden cooking spoon: a 18 cm flat handle and a 7.5 x 5 cm head 1.8 cm deep, 50 g.
+    """A wooden cooking spoon: an 18 cm flat handle and a 7.5 x 5 cm head 1.8 cm deep, 50 g.
 
     Parts ``handle`` (a box 2 cm across the fingers, 1.2 cm thick) and ``head`` (a
     :class:`BowlShell`); keypoints ``grasp`` on the handle, 6.3 cm from its end, and ``contact``
@@ -149,9 +151,7 @@ def wooden_spoon() -> Tool:
 @register_tool("scoop_flat_rod", tasks=("scoop",), role="variant")
 def scoop_flat_rod() -> Tool:
     """Test variant: a plain 1.6 cm wooden rod as long as the spoon (no head at all), 50 g."""
-    from toolanalogy_envs.assembly import Cylinder as _Cyl
-
-    rod = Part("handle", _Cyl(radius=0.008, length=0.255))
+    rod = Part("handle", Cylinder(radius=0.008, length=0.255))
     assembly = Assembly([rod], {"grasp": ("handle", (0.25, 0.0, 0.0)),
                                 "contact": ("handle", (1.0, 0.0, 0.0))})
     return Tool.from_assembly(assembly, mass=_SPOON_MASS, name="scoop_flat_rod", friction=0.8)

@@ -1,0 +1,481 @@
+"""ScoopSkill: the paper's keypoint controller for scooping, on the Franka Panda.
+
+The paper's five steps, driven through the arm's position actuators with mink IK:
+
+1. grasp the tool at its ``grasp`` keypoint (top-down, fingers closing across the handle);
+2. carry it over the bowl;
+3. rotate it so that its ``contact`` keypoint points down into the bowl;
+4. dip it until the tool touches candy, then on into the pile (never closer to the bowl than
+   ``floor_clearance``);
+5. lift it while rotating it back to horizontal: first turn it towards level while it skims
+   the bowl, so the head gathers candies with its concave side first, then lift it clear of
+   the rim while it turns the rest of the way.
+
+Every planned pose keeps the tool's mesh and the fingertips out of the bowl's floor and walls
+(a model of the bowl's inside surface), so any tool shape can be run without collisions that
+the plan itself causes.
+
+After the grasp the skill measures where the tool actually sits in the hand and plans every
+later motion as a tool pose, converted to a TCP pose through that measured grasp. It never
+welds or teleports the tool: slip in the grasp, a tool too heavy for the wrist, a handle too
+thick for the fingers all show up in the physics.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from toolanalogy_envs.skills.base import PandaSkill, _slerp_rot, top_down_rotation
+
+__all__ = ["ScoopSkill", "ScoopSkillConfig"]
+
+_MONITOR_EVERY = 4  # physics steps between wrist-load samples
+
+
+@dataclasses.dataclass(frozen=True)
+class ScoopSkillConfig:
+    """Parameters of the scoop controller (lengths [m], angles [rad], durations [s])."""
+
+    # 1. grasp
+    pregrasp_height: float = 0.10  # TCP height above the grasp keypoint before descending
+    grasp_offset: float = 0.003  # TCP height above the grasp keypoint when closing
+    approach_time: float = 0.9  # home -> above the grasp keypoint
+    descend_time: float = 0.5  # down to the grasp keypoint
+    close_time: float = 0.4  # finger closing ramp (8 cm in 0.4 s, the real hand's speed)
+    lift_height: float = 0.20  # TCP height above the table after lifting the tool
+    lift_time: float = 0.6
+    # 2. carry, 3. tip down
+    heading: float = np.pi / 2  # world yaw of the sweep (+y: to the robot's left); the wrist
+    # keeps its widest joint margins on this heading (joint 6 runs out of range when the head
+    # points back at the robot)
+    carry_height: float = 0.08  # pivot height above the rim while carrying and tipping
+    carry_time: float = 1.1
+    dip_angle: float = np.deg2rad(80.0)  # tool axis below horizontal while dipping
+    tip_time: float = 1.0
+    pivot_from_tip: float = 0.04  # the point the tool turns about, back from the tip
+    entry_offset: float = 0.01  # tip entry point short of the bowl centre, against the heading
+    # 4. dip
+    dip_speed: float = 0.15  # [m/s] descent speed while searching for candy
+    dig_depth: float = 0.05  # extra descent after the first tool-candy contact (floor permitting)
+    floor_clearance: float = 0.008  # gap kept between the tool (and fingers) and the bowl
+    # 5. scoop: turn while skimming the bowl, then lift while turning level
+    scoop_time: float = 1.6
+    scoop_angle: float = np.deg2rad(20.0)  # tool angle at the end of the skimming turn
+    turn_fraction: float = 0.55  # share of the scoop spent turning; the rest lifts and levels
+    scoop_sweep: float = 0.03  # horizontal pivot travel along the heading while turning
+    final_clearance: float = 0.05  # tool's lowest point above the rim at the end
+    hold_time: float = 0.4  # time the tool is held still before the outcome is read
+    waypoint_dt: float = 0.04  # spacing of IK waypoints along planned motions
+
+
+def _rotation_between(r0: np.ndarray, r1: np.ndarray) -> float:
+    """Angle [rad] of the rotation taking r0 to r1 (both (3, 3))."""
+    cos = (np.trace(r0.T @ r1) - 1.0) / 2.0
+    return float(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+
+def _frame(first: np.ndarray, third: np.ndarray) -> np.ndarray:
+    """Right-handed orthonormal frame (3, 3) with columns e1 = first, e3 ~ third, e2 = e3 x e1."""
+    e1 = first / np.linalg.norm(first)
+    e3 = third - (third @ e1) * e1
+    if np.linalg.norm(e3) < 1e-6:  # third is parallel to first: any perpendicular will do
+        e3 = np.cross(e1, [1.0, 0.0, 0.0] if abs(e1[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e3 = e3 / np.linalg.norm(e3)
+    return np.column_stack([e1, np.cross(e3, e1), e3])
+
+
+class ScoopSkill(PandaSkill):
+    """Grasp, carry, tip down, dip and scoop; see the module docstring.
+
+    Args:
+        env: A :class:`~toolanalogy_envs.tasks.scoop.ToolScoopEnv` (unwrapped).
+        config: Controller parameters.
+    """
+
+    def __init__(self, env, config: ScoopSkillConfig | None = None) -> None:
+        super().__init__(env)
+        self.config = config or ScoopSkillConfig()
+        self._wrist_dofs = env._arm_vadr[4:7]
+        self._wrist_limit = 12.0  # [N m] Franka / Menagerie limit of joints 5-7
+        self._wrist_peak = 0.0  # [N m]
+        self._wrist_saturated = 0  # physics steps with a wrist joint at its limit
+        self._steps = 0
+        self._phase = "start"
+        self._q_cmd: np.ndarray = env.arm_qpos()  # current arm joint targets (7,) [rad]
+        self._q_plan: np.ndarray = env.ik_qpos()  # IK warm start (9,)
+        self._tool_in_tcp: tuple[np.ndarray, np.ndarray] | None = None  # measured grasp
+        self._points: np.ndarray | None = None
+        self._dip_pivot = np.zeros(3)
+        self._last_s = 0.0
+
+    # ------------------------------------------------------------------ motion primitives
+    def _command(self, q: np.ndarray) -> None:
+        """Arm joint position targets (7,) [rad]; the env's gravity compensation holds the arm."""
+        self.env.set_arm_target(q)
+
+    def _step(self) -> bool:
+        """One physics step; every few steps, record the wrist load (peak, saturated time)."""
+        env = self.env
+        if not env.physics_step(1):
+            return False
+        self._steps += 1
+        if self._steps % _MONITOR_EVERY == 0:
+            load = float(np.max(np.abs(env.data.qfrc_actuator[self._wrist_dofs])))
+            self._wrist_peak = max(self._wrist_peak, load)
+            if load >= 0.99 * self._wrist_limit:
+                self._wrist_saturated += _MONITOR_EVERY
+        return True
+
+    def _goto(self, q_next: np.ndarray, q_prev: np.ndarray, seconds: float) -> bool:
+        """Move the joint targets linearly from q_prev to q_next, updated every physics step
+        (a servo fed targets at a coarser rate sees steps that spike the wrist torques)."""
+        steps = max(1, int(round(seconds / self.env.model.opt.timestep)))
+        delta = (q_next - q_prev) / steps
+        for i in range(1, steps + 1):
+            self._command(q_prev + delta * i)
+            if not self._step():
+                return False
+        return True
+
+    def _hold(self, seconds: float) -> bool:
+        self._command(self._q_cmd)
+        steps = max(1, int(round(seconds / self.env.model.opt.timestep)))
+        return all(self._step() for _ in range(steps))
+
+    def _close_gripper(self, seconds: float) -> bool:
+        """Close the fingers at a finite speed, like the real hand (8 cm in ``seconds``).
+
+        Commanding the stiff gripper servo shut in one step slams the fingers in at about
+        1 m/s, and MuJoCo's soft contacts (20 ms time constant) then let them sink through a
+        2 cm handle before pushing back. A ramp keeps the approach slow; the squeeze still
+        builds up to the servo's 100 N force limit once the target passes the handle.
+        """
+        env = self.env
+        steps = max(1, int(round(seconds / env.model.opt.timestep)))
+        start = float(env.data.ctrl[env._grip_act]) / 255.0
+        self._command(self._q_cmd)
+        for i in range(1, steps + 1):
+            env.set_gripper(start * (1.0 - i / steps))
+            if not self._step():
+                return False
+        return self._hold(0.15)
+
+    def _follow(self, tcp_pose_at: Callable[[float], tuple[np.ndarray, np.ndarray]],
+                duration: float, stop: Callable[[], bool] | None = None) -> bool | None:
+        """Track TCP poses ``tcp_pose_at(s)``, s in (0, 1], over ``duration`` [s].
+
+        Waypoints every ``waypoint_dt`` are solved with IK (warm-started); joint targets are
+        interpolated between them at every physics step. Returns False if the simulation
+        became unstable, None if ``stop()`` ended the motion early, True otherwise.
+        """
+        n = max(1, int(round(duration / self.config.waypoint_dt)))
+        seg = duration / n
+        for k in range(1, n + 1):
+            self._last_s = k / n
+            pos, rot = tcp_pose_at(k / n)
+            result = self.ik.solve(self._q_plan, pos, rot)
+            if not result.converged:
+                self.ik_failures += 1
+            self._q_plan = result.q
+            q_next = result.q[:7].copy()
+            if not self._goto(q_next, self._q_cmd, seg):
+                return False
+            self._q_cmd = q_next
+            self._monitor()
+            if stop is not None and stop():
+                return None
+        return True
+
+    def _grasp_frame(self) -> tuple[np.ndarray, np.ndarray]:
+        """The measured grasp: tool rotation (3, 3) and position (3,) [m] in the TCP frame."""
+        if self._tool_in_tcp is None:
+            raise RuntimeError("the grasp has not been measured yet; run the grasp step first")
+        return self._tool_in_tcp
+
+    def _grasp_slip(self) -> float:
+        """Angle [rad] the tool has turned in the hand since the grasp was measured."""
+        if self._tool_in_tcp is None:
+            return 0.0
+        _, tcp_rot = self.env.tcp_pose()
+        _, tool_rot = self.env.tool_pose()
+        return _rotation_between(self._tool_in_tcp[0], tcp_rot.T @ tool_rot)
+
+    def _monitor(self) -> None:
+        """Per-waypoint bookkeeping: the most candies on the tool, and when the grasp was lost."""
+        env, m = self.env, self.metrics
+        on_tool, _ = env._candy_contacts()
+        m["max_candies_on_tool"] = max(int(m.get("max_candies_on_tool", 0)), int(on_tool.sum()))
+        if self._tool_in_tcp is not None and "grasp_lost_in" not in m and not env._grasped():
+            m["grasp_lost_in"] = self._phase
+
+    def _line(self, position: np.ndarray, rotation: np.ndarray, duration: float) -> bool:
+        start_pos, start_rot = self.env.tcp_pose()
+
+        def at(s: float) -> tuple[np.ndarray, np.ndarray]:
+            u = _smooth(s)
+            return (1 - u) * start_pos + u * position, _slerp_rot(start_rot, rotation, u)
+
+        return self._follow(at, duration) is not False
+
+    # ------------------------------------------------------------------ the skill
+    def run(self) -> dict[str, Any]:
+        """Run the five steps and hold still; return metrics.
+
+        Returns:
+            Metrics: ``phase_reached`` (last completed step), ``grasped``,
+            ``grip_width_closed`` [m], ``tool_lift`` [m] (rise of the tool's centre of mass),
+            ``touched_candy``, ``touch_depth`` [m],
+            ``max_candies_on_tool``, ``grasp_lost_in`` (the step in which the fingers first
+            lost the tool, "" if never), ``grasp_slip_angle`` [rad] (how far the tool turned in
+            the hand), ``wrist_peak_torque`` [N m] and ``wrist_saturated_time`` [s] (joints
+            5-7 against their 12 N m limit), ``ik_failures``, ``unstable``.
+        """
+        env, cfg = self.env, self.config
+        self._q_cmd = env.arm_qpos()
+        self._q_plan = env.ik_qpos()
+        self._tool_in_tcp = None
+        self._points = None
+        metrics: dict[str, Any] = {"phase_reached": "start", "max_candies_on_tool": 0}
+        self.metrics = metrics
+        ok = True
+        for phase, step in (("grasp", self._grasp), ("carry", self._carry_and_tip),
+                            ("dip", self._dip), ("scoop", self._scoop)):
+            self._phase = phase
+            ok = step(metrics)
+            if not ok:
+                break
+            metrics["phase_reached"] = phase
+        if ok:
+            self._phase = "hold"
+            ok = self._hold(cfg.hold_time)
+        metrics["grasp_slip_angle"] = self._grasp_slip()  # [rad]
+        metrics["ik_failures"] = self.ik_failures
+        metrics["wrist_peak_torque"] = self._wrist_peak  # [N m]
+        metrics["wrist_saturated_time"] = self._wrist_saturated * env.model.opt.timestep  # [s]
+        metrics.setdefault("grasp_lost_in", "")
+        metrics.setdefault("touched_candy", False)
+        metrics["unstable"] = bool(env.unstable)
+        return metrics
+
+    def _grasp(self, metrics: dict[str, Any]) -> bool:
+        env, cfg = self.env, self.config
+        com_start = float(env.data.xipos[env._tool_body][2])
+        kps = env.tool_keypoints_world()
+        grasp = kps["grasp"]
+        axis = kps["contact"] - grasp
+        closing = np.cross([0.0, 0.0, 1.0], axis)
+        rot = self._choose_grasp_rotation(grasp + [0.0, 0.0, cfg.grasp_offset], closing)
+        env.set_gripper(1.0)
+        if not self._line(grasp + [0.0, 0.0, cfg.pregrasp_height], rot, cfg.approach_time):
+            return False
+        if not self._line(grasp + [0.0, 0.0, cfg.grasp_offset], rot, cfg.descend_time):
+            return False
+        if not self._hold(0.1):
+            return False
+        if not self._close_gripper(cfg.close_time):
+            return False
+        metrics["grip_width_closed"] = env.grip_width()
+        metrics["grasped"] = bool(env._grasped())
+        tcp, _ = env.tcp_pose()
+        if not self._line(np.array([tcp[0], tcp[1], cfg.lift_height]), rot, cfg.lift_time):
+            return False
+        if not self._hold(0.1):
+            return False
+        metrics["tool_lift"] = float(env.data.xipos[env._tool_body][2] - com_start)  # [m]
+        metrics["held_after_lift"] = bool(env._grasped())
+        # The grasp as it turned out: the tool pose in the TCP frame.
+        tcp_pos, tcp_rot = env.tcp_pose()
+        tool_pos, tool_rot = env.tool_pose()
+        self._tool_in_tcp = (tcp_rot.T @ tool_rot, tcp_rot.T @ (tool_pos - tcp_pos))
+        return True
+
+    def _choose_grasp_rotation(self, tcp_pos: np.ndarray, closing: np.ndarray) -> np.ndarray:
+        """Pick which of the two top-down grasps (fingers closing along +-``closing``) lets
+        the arm reach the tipped and the scooping poses best.
+
+        The two grasps differ by a half turn of the hand. After the tool is turned onto the
+        heading and tipped down, one of them usually leaves the wrist near a joint limit;
+        both are checked with IK on the predicted grasp, from the current configuration.
+        """
+        env, cfg = self.env, self.config
+        tool_pos, tool_rot = env.tool_pose()
+        lo, hi = self.ik.model.jnt_range[:7, 0], self.ik.model.jnt_range[:7, 1]
+        options = (top_down_rotation(closing), top_down_rotation(-closing))
+        best, best_score = options[0], np.inf
+        for rot in options:
+            self._tool_in_tcp = (rot.T @ tool_rot, rot.T @ (tool_pos - tcp_pos))
+            entry = self._entry()
+            high = env.rim_height + cfg.carry_height
+            q = self._q_plan
+            score = 0.0
+            for beta in (0.0, cfg.dip_angle, cfg.scoop_angle):
+                pivot = self._pivot_for_tip(np.array([entry[0], entry[1], high]), beta)
+                result = self.ik.solve(q, *self._tcp_for(pivot, beta), max_iterations=60)
+                margin = float(np.min(np.minimum(result.q[:7] - lo, hi - result.q[:7])))
+                score += 10.0 * result.position_error + max(0.0, 0.3 - margin)
+                q = result.q
+            if score < best_score:
+                best, best_score = rot, score
+        self._tool_in_tcp = None
+        return best
+
+    # Tool poses -> TCP poses ------------------------------------------------------------
+    def _tool_axes(self) -> tuple[np.ndarray, np.ndarray]:
+        """Tool-frame basis (3, 3) with e1 along grasp->contact, and the pivot point (3,)."""
+        tool = self.env.tool
+        grasp, contact = tool.keypoints["grasp"], tool.keypoints["contact"]
+        basis = _frame(contact - grasp, np.array([0.0, 0.0, 1.0]))
+        return basis, contact - self.config.pivot_from_tip * basis[:, 0]
+
+    def _heading(self) -> np.ndarray:
+        """Horizontal unit vector (3,) of the sweep direction."""
+        psi = self.config.heading
+        return np.array([np.cos(psi), np.sin(psi), 0.0])
+
+    def _world_frame(self, beta: float) -> np.ndarray:
+        """World basis (3, 3) for the tool at angle ``beta`` [rad] below horizontal.
+
+        The tool axis points along the sweep heading and down by beta; at beta = 90 degrees
+        the tool's up side (a spoon's open face) faces the heading, so rotating back to
+        horizontal sweeps the head through the pile with its concave side first.
+        """
+        c, s = np.cos(beta), np.sin(beta)
+        h = self._heading()
+        return _frame(c * h + np.array([0.0, 0.0, -s]), s * h + np.array([0.0, 0.0, c]))
+
+    def _tool_pose(self, pivot_world: np.ndarray, beta: float) -> tuple[np.ndarray, np.ndarray]:
+        """Tool frame position (3,) and rotation (3, 3) putting the pivot at ``pivot_world``."""
+        basis, pivot = self._tool_axes()
+        rot = self._world_frame(beta) @ basis.T
+        return pivot_world - rot @ pivot, rot
+
+    def _tcp_for(self, pivot_world: np.ndarray, beta: float) -> tuple[np.ndarray, np.ndarray]:
+        """TCP pose (3,), (3, 3) holding the tool, through the measured grasp, at a tool pose."""
+        tool_pos, tool_rot = self._tool_pose(pivot_world, beta)
+        rot_ct, pos_ct = self._grasp_frame()
+        tcp_rot = tool_rot @ rot_ct.T
+        return tool_pos - tcp_rot @ pos_ct, tcp_rot
+
+    def _pivot_for_tip(self, tip_world: np.ndarray, beta: float) -> np.ndarray:
+        return tip_world - self.config.pivot_from_tip * self._world_frame(beta)[:, 0]
+
+    # Keeping clear of the bowl ------------------------------------------------------------
+    def _body_points(self) -> np.ndarray:
+        """Points (n, 3) in the tool frame that must stay out of the bowl's walls and floor:
+        a sample of the tool's mesh vertices and the fingertips."""
+        if self._points is None:
+            verts = np.asarray(self.env.tool.mesh.vertices, dtype=float)
+            step = max(1, len(verts) // 400)
+            rot_ct, pos_ct = self._grasp_frame()
+            tips = np.array([[0.0, y, 0.012] for y in (-0.045, 0.045)])  # [m] TCP frame
+            tips_tool = (tips - pos_ct) @ rot_ct  # rot_ct.T @ (p - pos_ct), row-wise
+            self._points = np.vstack([verts[::step], tips_tool])
+        return self._points
+
+    def _surface_height(self, radial: np.ndarray) -> np.ndarray:
+        """Height [m] of the bowl's inside surface (floor, then leaning wall, then rim) at
+        horizontal distances ``radial`` (n,) [m] from the bowl axis; the rim height beyond."""
+        env = self.env
+        lay = env.layout
+        floor = env.bowl_position[2] + lay.floor_thickness
+        rim = env.rim_height
+        frac = np.clip((radial - lay.floor_radius) / (lay.rim_radius - lay.floor_radius), 0.0, 1.0)
+        height = floor + frac * (rim - floor)
+        far = radial > lay.rim_radius + 3 * lay.wall_thickness + 0.03
+        return np.where(far, env.bowl_position[2], height)
+
+    def _lowest_pivot_height(self, pivot_xy: np.ndarray, beta: float, clearance: float) -> float:
+        """Lowest pivot height [m] at which every body point clears the bowl by ``clearance``."""
+        pivot_world = np.array([pivot_xy[0], pivot_xy[1], 0.0])
+        tool_pos, tool_rot = self._tool_pose(pivot_world, beta)
+        pts = self._body_points() @ tool_rot.T + tool_pos
+        radial = np.linalg.norm(pts[:, :2] - self.env.bowl_position[:2], axis=1)
+        return float(np.max(self._surface_height(radial) + clearance - pts[:, 2]))
+
+    # The steps ------------------------------------------------------------------------------
+    def _entry(self) -> np.ndarray:
+        return self.env.bowl_position - self.config.entry_offset * self._heading()
+
+    def _carry_and_tip(self, metrics: dict[str, Any]) -> bool:
+        env, cfg = self.env, self.config
+        entry = self._entry()
+        high = env.rim_height + cfg.carry_height
+        start = self._pivot_for_tip(np.array([entry[0], entry[1], high]), 0.0)
+        pos, rot = self._tcp_for(start, 0.0)
+        if not self._line(pos, rot, cfg.carry_time):
+            return False
+
+        def tipping(s: float) -> tuple[np.ndarray, np.ndarray]:
+            beta = _smooth(s) * cfg.dip_angle
+            return self._tcp_for(self._pivot_for_tip(np.array([entry[0], entry[1], high]), beta),
+                                 beta)
+
+        if self._follow(tipping, cfg.tip_time) is False:
+            return False
+        return True
+
+    def _dip(self, metrics: dict[str, Any]) -> bool:
+        env, cfg = self.env, self.config
+        beta = cfg.dip_angle
+        pivot = self._pivot_for_tip(self._entry() + [0.0, 0.0, env.rim_height + cfg.carry_height],
+                                    beta)
+        bottom = self._lowest_pivot_height(pivot[:2], beta, cfg.floor_clearance)
+        top = float(pivot[2])
+        travel = max(top - bottom, 1e-3)
+
+        def at_height(z: float) -> tuple[np.ndarray, np.ndarray]:
+            return self._tcp_for(np.array([pivot[0], pivot[1], max(z, bottom)]), beta)
+
+        touched = self._follow(lambda s: at_height(top - s * travel), travel / cfg.dip_speed,
+                               stop=env.tool_touches_candy)
+        if touched is False:
+            return False
+        z_touch = top - travel * min(1.0, self._last_s)
+        metrics["touched_candy"] = touched is None
+        # [m] how far above the lowest allowed pivot height the candy was met (0: not met
+        # before the tool reached the floor clearance)
+        metrics["touch_depth"] = round(max(0.0, float(z_touch - bottom)), 6)
+        target = max(bottom, z_touch - cfg.dig_depth)
+        if self._follow(lambda s: at_height(z_touch + s * (target - z_touch)),
+                        max(0.1, (z_touch - target) / cfg.dip_speed)) is False:
+            return False
+        self._dip_pivot = np.array([pivot[0], pivot[1], target])
+        return True
+
+    def _scoop(self, metrics: dict[str, Any]) -> bool:
+        """Rotate back to horizontal while sweeping along the heading, skimming the bowl, then
+        lift until the tool's lowest point is ``final_clearance`` above the rim."""
+        env, cfg = self.env, self.config
+        beta0 = cfg.dip_angle
+        p0 = self._dip_pivot
+        heading = self._heading()
+        end_xy = p0[:2] + cfg.scoop_sweep * heading[:2]
+        tool_pos, tool_rot = self._tool_pose(np.array([end_xy[0], end_xy[1], 0.0]), 0.0)
+        lowest = float(np.min((self._body_points() @ tool_rot.T + tool_pos)[:, 2]))
+        final_z = env.rim_height + cfg.final_clearance - lowest
+
+        def sweep(s: float) -> tuple[np.ndarray, np.ndarray]:
+            # First turn from the dip angle to scoop_angle while skimming the bowl (the head
+            # gathers candies with its concave side first), then lift while turning level.
+            turn = _smooth(s / cfg.turn_fraction)
+            lift = _smooth((s - cfg.turn_fraction) / (1.0 - cfg.turn_fraction))
+            beta = beta0 + turn * (cfg.scoop_angle - beta0) - lift * cfg.scoop_angle
+            xy = p0[:2] + cfg.scoop_sweep * turn * heading[:2]
+            skim = self._lowest_pivot_height(xy, beta, cfg.floor_clearance)
+            held = max(skim, p0[2])  # the dip depth, unless the bowl pushes the tool up
+            z = max(skim, (1.0 - lift) * held + lift * final_z)
+            return self._tcp_for(np.array([xy[0], xy[1], z]), beta)
+
+        if self._follow(sweep, cfg.scoop_time) is False:
+            return False
+        return True
+
+
+def _smooth(s: float) -> float:
+    """Smoothstep on [0, 1]: zero velocity at both ends."""
+    s = min(1.0, max(0.0, s))
+    return s * s * (3.0 - 2.0 * s)
