@@ -31,6 +31,7 @@ GRIPPER_KD = 100.0  # [N s/m]
 MAX_GRIPPER_WIDTH = 0.08  # [m]
 _POS_STEP = 0.02  # [m] TCP translation per control step at |action| = 1
 _ROT_STEP = 0.1  # [rad] TCP rotation per control step at |action| = 1
+_GRIPPER_STROKE_TIME = 0.4  # [s] fastest full open-to-closed stroke of RL gripper commands
 _TARGET_LO = np.array([-0.3, -0.9, 0.0])  # [m] box the RL TCP target is kept in
 _TARGET_HI = np.array([1.0, 0.9, 1.2])  # [m]
 _TABLE_HALF = (0.85, 0.8, 0.025)  # [m] table half-sizes
@@ -105,7 +106,7 @@ class PandaToolEnv(ToolEnv):
     6     gripper: -1 closes fully, +1 opens to 8 cm   absolute command
     ====  ===========================================  =================
 
-    The TCP target is integrated from the deltas and tracked through one damped-least-squares
+    Gripper commands are rate-limited to a full stroke in 0.4 s, like a real hand. The TCP target is integrated from the deltas and tracked through one damped-least-squares
     IK step per control step; the joint position actuators then follow it under their force
     limits.
 
@@ -173,6 +174,7 @@ class PandaToolEnv(ToolEnv):
         self.data.ctrl[self._grip_act] = GRIPPER_CTRL_OPEN
 
     def _after_reset(self) -> None:
+        self._grip_cmd = 1.0
         self._target_pos = self.data.site_xpos[self._tcp].copy()
         mujoco.mju_mat2Quat(self._target_quat, self.data.site_xmat[self._tcp])
 
@@ -192,7 +194,12 @@ class PandaToolEnv(ToolEnv):
             mujoco.mju_axisAngle2Quat(delta, rotvec / norm, _ROT_STEP * norm)
             mujoco.mju_mulQuat(self._target_quat, delta, self._target_quat.copy())
         self.set_arm_target(self._dls_step(pos, self._target_quat))
-        self.set_gripper((action[6] + 1.0) / 2.0)
+        # Rate-limit the gripper like a real hand (full stroke in 0.4 s): a slammed command lets
+        # the 100 N servo drive the fingertips into a thin handle within one control step.
+        max_change = self.frame_skip * self.model.opt.timestep / _GRIPPER_STROKE_TIME
+        wanted = (action[6] + 1.0) / 2.0
+        self._grip_cmd += min(max(wanted - self._grip_cmd, -max_change), max_change)
+        self.set_gripper(self._grip_cmd)
 
     def _dls_step(self, pos: np.ndarray, quat: np.ndarray, damping: float = 0.05) -> np.ndarray:
         """One damped-least-squares IK step towards a TCP pose (position (3,) [m], quaternion

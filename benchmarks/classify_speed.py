@@ -1,0 +1,153 @@
+"""Classification speed: the paper's sequential Chamfer search vs the fast lattice optimiser.
+
+For each task, the source tool is edited to random causal sliders (objects the classifier
+never saw), placed on the table at a random yaw, and observed in one partial view
+(:func:`~toolanalogy_reasoner.geometry.synthetic_view`, 1 mm noise). Each object is then
+classified twice in the same run, with ``method="sequential"`` (the paper's procedure: per
+feature an 11-value grid, two passes, every candidate edited, sampled and re-aligned) and
+``method="fast"`` (the precomputed lattice, see ``classify/chamfer.py``). Printed per task:
+
+* the fast optimiser's one-off lattice build (once per causal model, not per object);
+* the classification time per object for both (median and fastest, wall clock; median CPU),
+  and their ratio (target: fast <= 0.25 s per object on every task; the paper reports 12 s for
+  pull and scoop and 120 s for reach);
+* the mean absolute error of each inferred causal feature, for both.
+
+The causal features and working ranges come from ``--model`` files when given; otherwise the
+defaults below (the features the issue expects discovery to find; ranges are placeholders,
+which do not change the timing).
+
+Usage:
+    python benchmarks/classify_speed.py [--tasks pull,scoop,reach] [--objects 5] [--seed 0]
+                                        [--model pull=model_pull.json ...] [--json out.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import statistics
+import time
+
+import numpy as np
+
+SOURCES = {"pull": "hockey_stick", "scoop": "wooden_spoon", "reach": "step_box"}
+DEFAULT_CAUSAL = {
+    "pull": ("shaft_length", "blade_shaft_angle"),
+    "scoop": ("handle_length", "head_bowl_curvature", "head_width"),
+    "reach": ("overall_height", "footprint_width"),
+}
+CAMERA = np.array([1.2, -0.8, 1.0])  # [m] above and beside the table
+
+
+def _classifier(task: str, model_path: str | None):
+    from toolanalogy_envs import make_tool
+    from toolanalogy_reasoner.classify.chamfer import ChamferClassifier
+    from toolanalogy_reasoner.discovery import read_model
+    from toolanalogy_reasoner.editing import features_for
+
+    tool = make_tool(SOURCES[task])
+    features = features_for(tool)
+    if model_path:
+        model = read_model(model_path, task=task)
+        return tool, features, ChamferClassifier.from_model(model, tool, features)
+    ranges = {}
+    for name in DEFAULT_CAUSAL[task]:
+        f = features[name]
+        ranges[name] = (f.value(-0.5), f.value(0.5))  # placeholder working range
+    return tool, features, ChamferClassifier(tool, features, ranges)
+
+
+def _objects(tool, features, names, n: int, rng: np.random.Generator):
+    from toolanalogy_reasoner.editing import edit
+    from toolanalogy_reasoner.geometry import rotation_z, synthetic_view
+
+    out = []
+    while len(out) < n:
+        sliders = {features[name]: float(rng.uniform(-1.0, 1.0)) for name in names}
+        truth = edit(tool, sliders)
+        pose = np.eye(4)
+        pose[:3, :3] = rotation_z(rng.uniform(-math.pi, math.pi))
+        pose[:3, 3] = [rng.uniform(-0.1, 0.1), rng.uniform(-0.1, 0.1), 0.0]
+        mesh = truth.mesh.copy()
+        mesh.apply_transform(pose)
+        out.append((truth, synthetic_view(mesh, CAMERA, 1024, rng, noise=0.001)))
+    return out
+
+
+def _run(clf, features, objects, method: str) -> dict[str, object]:
+    walls, cpus, errors = [], [], {n: [] for n in clf.fit_features}
+    for truth, cloud in objects:
+        c0, w0 = time.process_time(), time.perf_counter()
+        result = clf.classify(cloud, camera=CAMERA, mass=float(truth.mass), method=method)
+        walls.append(time.perf_counter() - w0)
+        cpus.append(time.process_time() - c0)
+        for name in clf.fit_features:
+            errors[name].append(abs(result.inferred[name] - features[name].measure(truth)))
+    return {"median_s": statistics.median(walls), "min_s": min(walls),
+            "median_cpu_s": statistics.median(cpus),
+            "mean_abs_error": {n: float(np.mean(e)) for n, e in errors.items()}}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter,
+                                     epilog="Targets: fast <= 0.25 s per object on every task.")
+    parser.add_argument("--tasks", default="pull,scoop,reach",
+                        help="comma-separated tasks (default: %(default)s)")
+    parser.add_argument("--objects", type=int, default=5,
+                        help="held-out objects per task (default: %(default)s)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the objects' sliders")
+    parser.add_argument("--model", action="append", default=[], metavar="TASK=PATH",
+                        help="a causal model file for a task (repeatable)")
+    parser.add_argument("--json", metavar="PATH", help="also write the results as JSON")
+    args = parser.parse_args(argv)
+    os.environ.setdefault("MENAGERIE_ROOT", os.path.join(os.path.dirname(__file__), "..", "..",
+                                                         "shared", "menagerie"))
+    models = dict(item.split("=", 1) for item in args.model)
+    tasks = [t.strip() for t in args.tasks.split(",") if t.strip()]
+    unknown = [t for t in tasks if t not in SOURCES]
+    if unknown:
+        parser.error(f"unknown task(s) {unknown}; choose from {', '.join(SOURCES)}")
+    rng = np.random.default_rng(args.seed)
+    report = {"load_average": list(os.getloadavg()), "cpus": os.cpu_count(), "tasks": {}}
+    print(f"load average {report['load_average'][0]:.1f} on {report['cpus']} CPUs "
+          "(wall times on a shared machine are inflated; CPU times less so)")
+    for task in tasks:
+        tool, features, clf = _classifier(task, models.get(task))
+        prepare = clf.prepare()
+        objects = _objects(tool, features, clf.fit_features, args.objects, rng)
+        seq = _run(clf, features, objects, "sequential")
+        fast = _run(clf, features, objects, "fast")
+        ratio = seq["median_s"] / fast["median_s"]
+        cpu_ratio = seq["median_cpu_s"] / max(fast["median_cpu_s"], 1e-9)
+        if fast["median_s"] <= 0.25:
+            verdict = "met"
+        elif fast["median_cpu_s"] <= 0.25:
+            verdict = "met on CPU time; wall time is inflated by the machine's load"
+        else:
+            verdict = "missed"
+        print(f"\n{task} ({SOURCES[task]}; fitting {', '.join(clf.fit_features)}; "
+              f"{args.objects} objects)")
+        print(f"  lattice build (once per model): {prepare:.2f} s, "
+              f"{len(clf.lattice_levels()) ** len(clf.fit_features)} nodes")
+        for label, res in (("sequential (paper)", seq), ("fast lattice", fast)):
+            errs = ", ".join(f"{n} {e:.4g}" for n, e in res["mean_abs_error"].items())
+            print(f"  {label:19s} median {res['median_s']:.3f} s/object (fastest "
+                  f"{res['min_s']:.3f} s, median CPU {res['median_cpu_s']:.3f} s); "
+                  f"mean |error|: {errs}")
+        print(f"  speed-up {ratio:.1f}x wall, {cpu_ratio:.1f}x CPU; 0.25 s/object target: "
+              f"{verdict}")
+        report["tasks"][task] = {"prepare_s": prepare, "sequential": seq, "fast": fast,
+                                 "ratio": ratio, "cpu_ratio": cpu_ratio, "verdict": verdict,
+                                 "features": list(clf.fit_features)}
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as handle:
+            json.dump(report, handle, indent=2)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,278 @@
+"""Tests for classify/chamfer.py (and transfer.py, which works on its results).
+
+The objects are the real source tool, the hockey stick, edited by the real semantic editor to
+random causal sliders the classifier never saw, placed on the table at a random yaw and
+position, and observed from one camera through a render-free depth view
+(:func:`~toolanalogy_reasoner.geometry.synthetic_view`: a point z-buffer, 1 mm noise).
+
+Tolerance on the inferred values. A working range comes from a discovery sweep of 10 values
+across the feature's edit range, so its boundaries are only known to one sweep step,
+``(hi - lo) / 9``: 7.8 cm of shaft length, 17.8 deg of blade angle. An inference error below
+one step can only change a suitability call for objects within one step of a boundary, where
+the sweep itself cannot tell. So every held-out object must be recovered within one step, and
+90% of them within half a step (the resolution of the paper's 11-value search is a fifth of
+the slider range, coarser than both).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from toolanalogy_envs import make_tool
+from toolanalogy_reasoner.classify.chamfer import (
+    ChamferClassifier,
+    ClassificationError,
+    FitConfig,
+    format_range,
+    format_value,
+)
+from toolanalogy_reasoner.discovery import CausalModel, FeatureRecord
+from toolanalogy_reasoner.editing import edit, features_for
+from toolanalogy_reasoner.errors import ReasonerError
+from toolanalogy_reasoner.geometry import (
+    EmptyCloudError,
+    NonFiniteCloudError,
+    rotation_z,
+    synthetic_view,
+)
+from toolanalogy_reasoner.transfer import TransferError, transfer_keypoints
+
+CAMERA = np.array([1.2, -0.8, 1.0])  # [m] above and to the side of the table
+CAUSAL = ("shaft_length", "blade_shaft_angle")
+RANGES = {"shaft_length": (0.30, 0.70), "blade_shaft_angle": (0.60, 2.00), "mass": (0.1, 2.0)}
+N_HELD_OUT = 30
+
+
+@pytest.fixture(scope="module")
+def stick():
+    return make_tool("hockey_stick")
+
+
+@pytest.fixture(scope="module")
+def features(stick):
+    return features_for(stick)
+
+
+@pytest.fixture(scope="module")
+def classifier(stick, features):
+    clf = ChamferClassifier(stick, features, RANGES)
+    clf.prepare()
+    return clf
+
+
+def _observe(tool, rng, *, noise=0.001):
+    """Place ``tool`` at a random yaw and table position and take a partial view of it."""
+    pose = np.eye(4)
+    pose[:3, :3] = rotation_z(rng.uniform(-math.pi, math.pi))
+    pose[:3, 3] = [rng.uniform(-0.1, 0.1), rng.uniform(-0.1, 0.1), 0.0]
+    mesh = tool.mesh.copy()
+    mesh.apply_transform(pose)
+    return synthetic_view(mesh, CAMERA, 1024, rng, noise=noise), pose
+
+
+@pytest.fixture(scope="module")
+def held_out(stick, features):
+    """30 edited sticks with sliders drawn here (seed 2024), their clouds and poses."""
+    rng = np.random.default_rng(2024)
+    out = []
+    for _ in range(N_HELD_OUT):
+        sliders = {name: float(rng.uniform(-1.0, 1.0)) for name in CAUSAL}
+        truth = edit(stick, {features[n]: s for n, s in sliders.items()})
+        cloud, pose = _observe(truth, rng)
+        out.append((truth, cloud, pose))
+    return out
+
+
+@pytest.fixture(scope="module")
+def held_out_results(classifier, held_out):
+    return [classifier.classify(cloud, camera=CAMERA, mass=0.33) for _, cloud, _ in held_out]
+
+
+def _step(feature) -> float:
+    return (feature.hi - feature.lo) / 9.0
+
+
+def test_fast_fit_recovers_every_causal_feature_of_held_out_tools(features, held_out,
+                                                                   held_out_results):
+    errors = {n: [] for n in CAUSAL}
+    for (truth, _, _), result in zip(held_out, held_out_results, strict=True):
+        for name in CAUSAL:
+            errors[name].append(abs(result.inferred[name] - features[name].measure(truth)))
+    for name in CAUSAL:
+        err = np.asarray(errors[name])
+        step = _step(features[name])
+        assert err.max() < step, f"{name}: worst error {err.max():.4g} >= one sweep step"
+        assert np.quantile(err, 0.9) < step / 2, f"{name}: 90th percentile {err} too large"
+
+
+def test_suitability_agrees_with_the_true_values_away_from_boundaries(features, held_out,
+                                                                      held_out_results):
+    agree = 0
+    for (truth, _, _), result in zip(held_out, held_out_results, strict=True):
+        values = {n: features[n].measure(truth) for n in CAUSAL}
+        truly = all(RANGES[n][0] <= v <= RANGES[n][1] for n, v in values.items())
+        agree += truly == result.suitable
+        if truly != result.suitable:  # only objects the sweep could not resolve
+            near = [min(abs(v - RANGES[n][0]), abs(v - RANGES[n][1])) < _step(features[n])
+                    for n, v in values.items()]
+            assert any(near), f"misclassified far from every boundary: {values}"
+    assert agree >= 0.9 * N_HELD_OUT
+
+
+def test_explanations_name_the_deciding_feature(held_out_results):
+    for result in held_out_results:
+        assert result.deciding_feature in result.explanation
+        if result.suitable:
+            assert result.explanation.startswith("suitable:")
+        else:
+            v = result.violations[0]
+            assert result.explanation.startswith(f"rejected: {v.feature} ")
+            assert "outside the working range" in result.explanation
+
+
+def test_a_bent_back_blade_is_rejected_by_its_angle(stick, features, classifier):
+    truth = edit(stick, {features["blade_shaft_angle"]: -0.95})  # 0.4 rad, far below 0.6
+    cloud, _ = _observe(truth, np.random.default_rng(7))
+    result = classifier.classify(cloud, camera=CAMERA, mass=0.33, name="bent stick")
+    assert not result.suitable
+    assert result.deciding_feature == "blade_shaft_angle"
+    assert result.explanation.startswith("rejected: blade_shaft_angle ")
+    assert "° outside the working range 34°–115°" in result.explanation
+    assert result.to_json()["name"] == "bent stick"
+
+
+def test_mass_is_checked_separately_from_the_cloud(stick, classifier):
+    cloud, _ = _observe(stick, np.random.default_rng(8))
+    heavy = classifier.classify(cloud, camera=CAMERA, mass=6.0)
+    assert not heavy.suitable
+    assert heavy.deciding_feature == "mass"
+    assert "mass 6.00 kg outside the working range 0.10–2.00 kg" in heavy.explanation
+    unknown = classifier.classify(cloud, camera=CAMERA)
+    assert unknown.suitable and unknown.unchecked == ("mass",)
+    assert "not checked: mass" in unknown.explanation
+
+
+def test_sequential_search_is_the_paper_procedure_and_slower(stick, features, classifier,
+                                                             held_out):
+    truth, cloud, _ = held_out[0]
+    fast = classifier.fit(cloud, camera=CAMERA, method="fast")
+    slow = classifier.fit(cloud, camera=CAMERA, method="sequential")
+    cfg = classifier.config
+    # One live edit per candidate: the paper's grid for each feature, twice.
+    assert slow.edits >= cfg.passes * len(CAUSAL) * (cfg.grid_values - 1)
+    assert fast.edits <= 1
+    for name in CAUSAL:
+        err = abs(features[name].measure(slow.tool) - features[name].measure(truth))
+        assert err < 2 * _step(features[name])
+
+
+def test_the_fit_is_deterministic(classifier, held_out):
+    _, cloud, _ = held_out[3]
+    a = classifier.fit(cloud, camera=CAMERA)
+    b = classifier.fit(cloud, camera=CAMERA)
+    assert a.sliders == b.sliders
+    np.testing.assert_array_equal(a.transform, b.transform)
+
+
+def test_without_a_camera_or_with_a_completed_cloud_the_fit_still_works(stick, features,
+                                                                       classifier):
+    truth = edit(stick, {features["shaft_length"]: 0.5})
+    rng = np.random.default_rng(9)
+    cloud, _ = _observe(truth, rng)
+    blind = classifier.fit(cloud)  # reverse term down-weighted
+    err = abs(features["shaft_length"].measure(blind.tool) - features["shaft_length"].value(0.5))
+    assert err < _step(features["shaft_length"])
+    full = truth.mesh.copy()
+    full.apply_transform(np.eye(4))
+    complete = np.asarray(full.sample(2000, seed=3))
+    fitted = classifier.fit(complete, completed=True)
+    err = abs(features["shaft_length"].measure(fitted.tool) -
+              features["shaft_length"].value(0.5))
+    assert err < _step(features["shaft_length"]) / 2
+
+
+def test_bad_clouds_fail_clearly(classifier):
+    with pytest.raises(EmptyCloudError, match="empty"):
+        classifier.classify(np.zeros((0, 3)), camera=CAMERA)
+    cloud = np.random.default_rng(10).random((50, 3))
+    cloud[4] = np.inf
+    with pytest.raises(NonFiniteCloudError, match="non-finite|NaN or infinite"):
+        classifier.classify(cloud, camera=CAMERA)
+    with pytest.raises(ClassificationError, match="method"):
+        classifier.fit(np.random.default_rng(0).random((50, 3)), method="gradient")
+    assert issubclass(ClassificationError, ReasonerError)
+
+
+def test_setup_errors_name_the_fix(stick, features):
+    with pytest.raises(ClassificationError, match="unknown feature 'handle_length'"):
+        ChamferClassifier(stick, features, {"handle_length": (0.1, 0.2)})
+    with pytest.raises(ClassificationError, match="no working range"):
+        ChamferClassifier(stick, features, {"shaft_length": None})
+    with pytest.raises(ClassificationError, match="not geometric"):
+        ChamferClassifier(stick, features, {"mass": (0.1, 1.0)}, fit_features=["mass"])
+    model = CausalModel("scoop", "wooden_spoon", "offline", (
+        FeatureRecord("handle_length", "geometric", "m", True, 0.5, 0.001, (0.1, 0.3)),))
+    with pytest.raises(ClassificationError, match="'wooden_spoon'.*'hockey_stick'"):
+        ChamferClassifier.from_model(model, stick)
+    with pytest.raises(ClassificationError, match="FitConfig.mode"):
+        FitConfig(mode="se4")
+
+
+def test_from_model_uses_the_causal_features_and_their_ranges(stick):
+    model = CausalModel("pull", "hockey_stick", "offline", (
+        FeatureRecord("shaft_length", "geometric", "m", True, 0.9, 0.0002, (0.3, 0.7)),
+        FeatureRecord("blade_width", "geometric", "m", False, 0.1, 0.6, None),
+        FeatureRecord("mass", "physical", "kg", True, 0.8, 0.0002, (0.05, 2.0)),
+    ))
+    clf = ChamferClassifier.from_model(model, stick, config=FitConfig(lattice_cap=9))
+    assert clf.fit_features == ("shaft_length",)
+    assert clf.working_ranges == {"shaft_length": (0.3, 0.7), "mass": (0.05, 2.0)}
+
+
+def test_units_are_formatted_for_people():
+    assert format_value(math.radians(3.0), "rad") == "3°"
+    assert format_range(math.radians(35), math.radians(110), "rad") == "35°–110°"
+    assert format_range(0.3, 0.7, "m") == "30.0–70.0 cm"
+    assert format_value(1.25, "m") == "1.25 m"
+    assert format_value(0.05, "kg") == "50 g"
+    assert format_range(0.03, 0.48, "m^2") == "300–4800 cm²"
+
+
+# ----------------------------------------------------------------------------- transfer
+def test_transfer_puts_keypoints_on_the_cloud_near_the_true_ones(held_out, held_out_results):
+    for (truth, cloud, pose), result in list(zip(held_out, held_out_results, strict=True))[:8]:
+        moved = transfer_keypoints(result.fitted_tool, result.transform, cloud)
+        assert set(moved.keypoints) >= {"grasp", "contact"}
+        for name, point in moved.keypoints.items():
+            # On the cloud: it is one of the observed points.
+            assert np.any(np.all(cloud == point, axis=1))
+            true = pose[:3, :3] @ truth.keypoints[name] + pose[:3, 3]
+            assert np.linalg.norm(point - true) < 0.05, name
+            assert moved.distances[name] < 0.03
+
+
+def test_transfer_onto_a_mesh_and_its_errors(held_out, held_out_results):
+    truth, _, pose = held_out[0]
+    result = held_out_results[0]
+    mesh = truth.mesh.copy()
+    mesh.apply_transform(pose)
+    moved = transfer_keypoints(result.fitted_tool, result.transform, mesh, names=["contact"])
+    assert list(moved.keypoints) == ["contact"] and moved.indices["contact"] == -1
+    assert moved.distances["contact"] < 0.03
+    with pytest.raises(TransferError, match="no keypoint"):
+        transfer_keypoints(result.fitted_tool, result.transform, mesh, names=["tip"])
+    with pytest.raises(TransferError, match=r"\(4, 4\)"):
+        transfer_keypoints(result.fitted_tool, np.eye(3), mesh)
+
+
+def test_an_occlusion_test_that_hides_nothing_changes_nothing(classifier, held_out):
+    _, cloud, _ = held_out[5]
+    plain = classifier.fit(cloud, camera=CAMERA)
+    see_all = classifier.fit(cloud, camera=CAMERA,
+                             visibility=lambda pts: np.ones(len(pts), dtype=bool))
+    assert plain.sliders == see_all.sliders and plain.chamfer == see_all.chamfer
+    with pytest.raises(ClassificationError, match="camera"):
+        classifier.fit(cloud, visibility=lambda pts: np.ones(len(pts), dtype=bool))

@@ -1,0 +1,69 @@
+"""Point-cloud geometry for the classifier: Chamfer distances, surface sampling, alignment.
+
+* :mod:`~toolanalogy_reasoner.geometry.chamfer`: cloud validation, seeded area-uniform surface
+  sampling, the paper's symmetric Chamfer distance, batched scoring of one cloud against many
+  (:class:`CloudBatch`), render-free visibility (:func:`visible_mask`,
+  :func:`synthetic_view`) and an occlusion test against an observed depth image
+  (:class:`DepthVisibility`).
+* :mod:`~toolanalogy_reasoner.geometry.align`: PCA initial alignment with its sign and axis
+  ambiguities, and trimmed two-way point-to-point ICP, free (``"se3"``) or yaw-only for
+  table-top objects (``"se2z"``).
+"""
+
+from toolanalogy_reasoner.geometry.align import (
+    MODES,
+    Alignment,
+    align,
+    apply_transform,
+    icp,
+    invert,
+    pca_candidates,
+    pca_frame,
+    rigid_fit,
+    rotation_z,
+)
+from toolanalogy_reasoner.geometry.chamfer import (
+    CloudBatch,
+    DepthVisibility,
+    EmptyCloudError,
+    GeometryError,
+    NonFiniteCloudError,
+    as_cloud,
+    batch_chamfer,
+    chamfer_distance,
+    directed_distances,
+    facing_mask,
+    sample_surface,
+    subsample,
+    synthetic_view,
+    visible_mask,
+    weighted_chamfer,
+)
+
+__all__ = [
+    "MODES",
+    "Alignment",
+    "CloudBatch",
+    "DepthVisibility",
+    "EmptyCloudError",
+    "GeometryError",
+    "NonFiniteCloudError",
+    "align",
+    "apply_transform",
+    "as_cloud",
+    "batch_chamfer",
+    "chamfer_distance",
+    "directed_distances",
+    "facing_mask",
+    "icp",
+    "invert",
+    "pca_candidates",
+    "pca_frame",
+    "rigid_fit",
+    "rotation_z",
+    "sample_surface",
+    "subsample",
+    "synthetic_view",
+    "visible_mask",
+    "weighted_chamfer",
+]

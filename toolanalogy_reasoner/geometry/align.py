@@ -1,0 +1,543 @@
+"""Rigid alignment of point clouds: a PCA initial guess, then trimmed point-to-point ICP.
+
+Every transform is a homogeneous (4, 4) matrix ``T`` that maps *source* points into the
+*target* frame: ``target ~ R @ source + t``. In the classifier the source is a model of the
+tool (tool frame) and the target the observed cloud (camera or world frame).
+
+Two modes:
+
+* ``"se3"``: a free rotation and translation.
+* ``"se2z"``: for table-top objects. The source's tilt (the rotation part of the initial
+  transform, the identity for a tool lying in its resting pose) stays fixed; ICP solves a yaw
+  about the target's z axis and a full 3-D translation. The objects rest on the same table, so
+  this removes the roll and pitch that a partial view cannot pin down.
+
+ICP pairs points both ways, each direction with its own weight: every target point with its
+nearest source point, and every source point (only those facing ``camera``, when one is
+given) with its nearest target point. With a partial target and a camera this is the
+visibility-aware Chamfer distance the classifier uses; trimming (keeping the closest
+``trim`` fraction of each direction's pairs) makes it robust to clutter and to model parts
+the view cannot see.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+from collections.abc import Callable
+from typing import NamedTuple
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from toolanalogy_reasoner.geometry.chamfer import GeometryError, as_cloud, facing_mask
+
+__all__ = [
+    "MODES",
+    "Alignment",
+    "align",
+    "apply_transform",
+    "icp",
+    "invert",
+    "pca_candidates",
+    "pca_frame",
+    "rigid_fit",
+    "rotation_z",
+]
+
+MODES = ("se3", "se2z")
+
+
+@dataclasses.dataclass(frozen=True)
+class Alignment:
+    """The result of an alignment.
+
+    Attributes:
+        transform: (4, 4) mapping source points into the target frame.
+        residual: Weighted, trimmed mean nearest-neighbour distance [m] at the last iterate
+            (what ICP minimised).
+        chamfer: Weighted Chamfer distance [m] over all points (untrimmed), at ``transform``.
+        iterations: ICP iterations run.
+        converged: Whether the residual stopped improving by more than the tolerance.
+        mode: ``"se3"`` or ``"se2z"``.
+    """
+
+    transform: np.ndarray
+    residual: float
+    chamfer: float
+    iterations: int
+    converged: bool
+    mode: str
+
+    def apply(self, points: np.ndarray) -> np.ndarray:
+        """Map source-frame points (n, 3) into the target frame."""
+        return apply_transform(self.transform, points)
+
+
+def apply_transform(transform: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """``R @ p + t`` for each row p of ``points`` (n, 3)."""
+    t = np.asarray(transform, dtype=np.float64)
+    return np.asarray(points, dtype=np.float64) @ t[:3, :3].T + t[:3, 3]
+
+
+def invert(transform: np.ndarray) -> np.ndarray:
+    """The inverse of a rigid (4, 4) transform."""
+    t = np.asarray(transform, dtype=np.float64)
+    out = np.eye(4)
+    out[:3, :3] = t[:3, :3].T
+    out[:3, 3] = -t[:3, :3].T @ t[:3, 3]
+    return out
+
+
+def rotation_z(yaw: float) -> np.ndarray:
+    """Rotation (3, 3) by ``yaw`` [rad] about z."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _check_mode(mode: str) -> str:
+    if mode not in MODES:
+        raise GeometryError(f"unknown alignment mode {mode!r}; use one of {', '.join(MODES)}")
+    return mode
+
+
+def _homogeneous(rot: np.ndarray, trans: np.ndarray) -> np.ndarray:
+    out = np.eye(4)
+    out[:3, :3] = rot
+    out[:3, 3] = trans
+    return out
+
+
+# ----------------------------------------------------------------------------- PCA
+def pca_frame(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Centroid (3,), principal axes (3, 3) as columns (a proper rotation, largest variance
+    first) and the variances (3,) along them, of a cloud (n, 3)."""
+    pts = as_cloud(points)
+    centre = pts.mean(axis=0)
+    cov = np.cov((pts - centre).T) if len(pts) > 1 else np.zeros((3, 3))
+    values, vectors = np.linalg.eigh(cov)
+    order = np.argsort(values)[::-1]
+    axes = vectors[:, order]
+    if np.linalg.det(axes) < 0:
+        axes[:, 2] *= -1
+    return centre, axes, values[order]
+
+
+def _signed_permutations() -> list[np.ndarray]:
+    """The 24 proper rotations that permute and flip the coordinate axes."""
+    out = []
+    for perm in itertools.permutations(range(3)):
+        for signs in itertools.product((1.0, -1.0), repeat=3):
+            m = np.zeros((3, 3))
+            for row, (col, sign) in enumerate(zip(perm, signs, strict=True)):
+                m[row, col] = sign
+            if np.linalg.det(m) > 0:
+                out.append(m)
+    return out
+
+
+_PERMUTATIONS = _signed_permutations()
+
+
+def _xy_axis_angle(points: np.ndarray) -> float:
+    xy = points[:, :2] - points[:, :2].mean(axis=0)
+    cov = xy.T @ xy / max(len(xy) - 1, 1)
+    values, vectors = np.linalg.eigh(cov)
+    major = vectors[:, int(np.argmax(values))]
+    return math.atan2(major[1], major[0])
+
+
+def pca_candidates(source: np.ndarray, target: np.ndarray, *, mode: str = "se3",
+                   tilts: tuple[np.ndarray, ...] = (np.eye(3),)) -> list[np.ndarray]:
+    """Initial transforms (4, 4) that put the source's principal axes on the target's.
+
+    A principal axis has no sign, and axes with similar variances can swap, so all the
+    ambiguous choices are returned and the caller keeps the best by Chamfer distance.
+
+    * ``"se3"``: the 24 proper signed permutations of the axes, with centroids matched.
+    * ``"se2z"``: for each fixed ``tilt`` (3, 3) of the source, the 4 yaws that align the
+      major axes in the xy plane (sign, and a quarter turn for square footprints); xy from the
+      centroids, z from the top (the highest points are the ones a camera above sees).
+    """
+    _check_mode(mode)
+    src = as_cloud(source, "source cloud")
+    tgt = as_cloud(target, "target cloud")
+    out = []
+    if mode == "se3":
+        c_s, a_s, _ = pca_frame(src)
+        c_t, a_t, _ = pca_frame(tgt)
+        for perm in _PERMUTATIONS:
+            rot = a_t @ perm @ a_s.T
+            out.append(_homogeneous(rot, c_t - rot @ c_s))
+        return out
+    theta_t = _xy_axis_angle(tgt)
+    for tilt in tilts:
+        tilted = src @ np.asarray(tilt, dtype=np.float64).T
+        theta_s = _xy_axis_angle(tilted)
+        for k in range(4):
+            rot = rotation_z(theta_t - theta_s + k * math.pi / 2) @ tilt
+            moved = src @ rot.T
+            trans = np.empty(3)
+            trans[:2] = tgt[:, :2].mean(axis=0) - moved[:, :2].mean(axis=0)
+            trans[2] = tgt[:, 2].max() - moved[:, 2].max()
+            out.append(_homogeneous(rot, trans))
+    return out
+
+
+# ----------------------------------------------------------------------------- ICP
+def rigid_fit(p: np.ndarray, q: np.ndarray, w: np.ndarray | None = None, *, mode: str = "se3",
+              tilt: np.ndarray | None = None) -> np.ndarray:
+    """The rigid transform (4, 4) minimising ``sum w_i ||T p_i - q_i||^2`` (weighted Kabsch).
+
+    In ``"se2z"`` mode the rotation is ``Rz(yaw) @ tilt`` (tilt fixed, identity by default) and
+    only the yaw and the translation are solved.
+    """
+    _check_mode(mode)
+    w = np.ones(len(p)) if w is None else np.asarray(w, dtype=np.float64)
+    wsum = float(w.sum())
+    if len(p) == 0 or wsum <= 0:
+        raise GeometryError("no point pairs to fit a transform to")
+    base = np.eye(3) if tilt is None else np.asarray(tilt, dtype=np.float64)
+    if mode == "se2z":
+        p = p @ base.T
+    p_bar = (w[:, None] * p).sum(axis=0) / wsum
+    q_bar = (w[:, None] * q).sum(axis=0) / wsum
+    pc, qc = p - p_bar, q - q_bar
+    if mode == "se3":
+        h = (w[:, None] * pc).T @ qc
+        u, _, vt = np.linalg.svd(h)
+        d = np.sign(np.linalg.det(vt.T @ u.T)) or 1.0
+        rot = vt.T @ np.diag([1.0, 1.0, d]) @ u.T
+    else:
+        s = float((w * (pc[:, 0] * qc[:, 0] + pc[:, 1] * qc[:, 1])).sum())
+        c = float((w * (pc[:, 0] * qc[:, 1] - pc[:, 1] * qc[:, 0])).sum())
+        rot = rotation_z(math.atan2(c, s))
+    trans = q_bar - rot @ p_bar
+    if mode == "se2z":
+        rot = rot @ base
+    return _homogeneous(rot, trans)
+
+
+def _trimmed(dist: np.ndarray, trim: float) -> np.ndarray:
+    if trim >= 1.0 or len(dist) < 4:
+        return np.ones(len(dist), dtype=bool)
+    return dist <= np.quantile(dist, trim)
+
+
+def icp(
+    source: np.ndarray,
+    target: np.ndarray,
+    init: np.ndarray | None = None,
+    *,
+    mode: str = "se3",
+    max_iterations: int = 30,
+    tolerance: float = 1e-6,
+    trim: float = 0.9,
+    target_to_source: float = 1.0,
+    source_to_target: float = 1.0,
+    source_normals: np.ndarray | None = None,
+    camera: np.ndarray | None = None,
+    source_tree: cKDTree | None = None,
+    target_tree: cKDTree | None = None,
+    evaluate_final: bool = True,
+    metric: str = "point",
+    point_weight: float = 0.1,
+    reverse_points: int | None = None,
+    visibility: Callable[[np.ndarray], np.ndarray] | None = None,
+) -> Alignment:
+    """Trimmed, two-way ICP from ``init``, point-to-point or point-to-plane.
+
+    Each iteration pairs every target point with its nearest (transformed) source point and,
+    if ``source_to_target > 0``, every source point (those whose normals face ``camera``, when
+    given) with its nearest target point, and keeps the closest ``trim`` fraction of each set.
+    ``metric="point"`` then solves the weighted rigid fit in closed form (:func:`rigid_fit`);
+    ``metric="plane"`` takes one Gauss-Newton step on the distances along the source normals
+    plus ``point_weight`` times the point distances (the small point term keeps sliding along
+    flat or cylindrical faces determined). Point-to-plane converges in a few iterations where
+    point-to-point needs tens, which matters when every candidate of a search is re-aligned.
+    Both KD-trees stay fixed: the query points are moved instead. The best transform seen (by
+    the weighted mean nearest-neighbour distance) is returned.
+
+    Args:
+        source: (n, 3) [m], e.g. the model in the tool frame.
+        target: (m, 3) [m], e.g. the observed cloud.
+        init: Initial transform (4, 4); identity by default. In ``"se2z"`` mode its rotation is
+            the fixed tilt and only the yaw about z changes.
+        mode: ``"se3"`` or ``"se2z"``.
+        max_iterations: Iteration cap.
+        tolerance: Stop when the residual improves by less than this [m].
+        trim: Fraction (0, 1] of each direction's pairs kept.
+        target_to_source: Weight of the target-to-source pairs (a partial target lies on the
+            source surface, so this direction is always trustworthy).
+        source_to_target: Weight of the source-to-target pairs (0 disables them).
+        source_normals: (n, 3) normals of ``source``, needed with ``camera``.
+        camera: Camera position (3,) [m] in the target frame; source points facing away from
+            it are left out of the source-to-target pairs.
+        source_tree, target_tree: Optional prebuilt trees of the two clouds. ``target_tree``
+            may index a denser sample of the target's surface than ``target`` (its points are
+            the partners of the source-to-target pairs).
+        evaluate_final: When the iteration cap is reached, score the last update (two more
+            tree queries). With False the result is the best transform whose cost is already
+            known, at most one update behind; cheaper when ICP only polishes a candidate.
+        metric: ``"point"`` or ``"plane"`` (needs ``source_normals``).
+        point_weight: Weight of the point-to-point term in ``"plane"`` mode.
+        reverse_points: Use at most this many (visible) source points for the source-to-target
+            pairs; with a shuffled source (a random surface sample) they are a random subset,
+            so a dense source can serve the other direction at no extra cost here.
+        visibility: Optional occlusion test, ``visibility(points) -> (m,) bool`` for points
+            (m, 3) in the target frame: whether the camera could see them (e.g. a
+            :class:`~toolanalogy_reasoner.geometry.DepthVisibility` on the observed depth
+            image, which also knows about other objects in front). Applied after the
+            back-face test; needs ``camera``.
+
+    Returns:
+        The :class:`Alignment`.
+    """
+    _check_mode(mode)
+    src = as_cloud(source, "source cloud")
+    tgt = as_cloud(target, "target cloud")
+    if not 0.0 < trim <= 1.0:
+        raise GeometryError(f"trim must be in (0, 1], got {trim}")
+    if target_to_source < 0 or source_to_target < 0 or target_to_source + source_to_target <= 0:
+        raise GeometryError("ICP weights must be >= 0 and not both 0")
+    if metric not in ("point", "plane"):
+        raise GeometryError(f"unknown ICP metric {metric!r}; use 'point' or 'plane'")
+    normals = None if source_normals is None else np.asarray(source_normals, dtype=np.float64)
+    if normals is not None and normals.shape != src.shape:
+        raise GeometryError(f"source_normals must have the source's shape {src.shape}, got "
+                            f"{normals.shape}")
+    if camera is not None and normals is None:
+        raise GeometryError("camera given without source_normals; pass the source's normals "
+                            "(n, 3) so its hidden side can be left out")
+    if visibility is not None and camera is None:
+        raise GeometryError("visibility given without camera; pass the camera position (3,)")
+    if metric == "plane" and normals is None:
+        raise GeometryError("point-to-plane ICP needs source_normals (n, 3); pass them or use "
+                            "metric='point'")
+    transform = np.eye(4) if init is None else np.asarray(init, dtype=np.float64).copy()
+    tilt = transform[:3, :3].copy()
+    s_tree = source_tree or cKDTree(src)
+    t_tree = target_tree if target_tree is not None or source_to_target == 0 else cKDTree(tgt)
+    cam = None if camera is None else _View(np.asarray(camera, dtype=np.float64).reshape(3),
+                                            visibility)
+    best_residual, best_transform = np.inf, transform
+    previous = np.inf
+    converged = False
+    iterations = 0
+    for _ in range(max(1, int(max_iterations))):
+        iterations += 1
+        residual, p, q, w, idx = _pairs(transform, src, tgt, s_tree, t_tree, trim,
+                                        target_to_source, source_to_target, normals, cam,
+                                        reverse_points)
+        if residual < best_residual:
+            best_residual, best_transform = residual, transform
+        if previous - residual < tolerance:
+            converged = True
+            break
+        previous = residual
+        if metric == "plane":
+            assert normals is not None  # checked above
+            transform = _plane_step(transform, p, normals[idx], q, w, mode, point_weight)
+        else:
+            # In se2z mode the tilt of the initial transform stays; only the yaw is solved.
+            transform = rigid_fit(p, q, w, mode=mode, tilt=tilt if mode == "se2z" else None)
+    if not converged and evaluate_final:
+        residual, *_ = _pairs(transform, src, tgt, s_tree, t_tree, trim, target_to_source,
+                              source_to_target, normals, cam, reverse_points)
+        if residual < best_residual:
+            best_residual, best_transform = residual, transform
+    chamfer = best_residual if trim >= 1.0 else _full_cost(
+        best_transform, src, tgt, s_tree, t_tree, target_to_source, source_to_target,
+        normals, cam, reverse_points)
+    return Alignment(best_transform, float(best_residual), float(chamfer), iterations,
+                     converged, mode)
+
+
+def _plane_step(transform: np.ndarray, p: np.ndarray, n: np.ndarray, q: np.ndarray,
+                w: np.ndarray, mode: str, point_weight: float) -> np.ndarray:
+    """One Gauss-Newton step of weighted point-to-plane (+ point-to-point) alignment."""
+    rot, trans = transform[:3, :3], transform[:3, 3]
+    x = p @ rot.T + trans
+    nw = n @ rot.T
+    wsum = float(w.sum())
+    c = (w[:, None] * x).sum(axis=0) / wsum
+    d = x - c
+    e = x - q
+    r = np.einsum("ij,ij->i", nw, e)
+    lam = max(point_weight, 0.0)
+    # Normal equations of the plane rows n.(J dx) plus lam times the point rows J dx, with
+    # J = [omega x d, I]. Because d is centred on the weighted centroid, the point rows'
+    # rotation-translation blocks vanish, leaving sums of |d|^2 I - d d^T and of d x e.
+    wd = d * w[:, None]
+    cross = np.cross(d, e)
+    if mode == "se2z":
+        plane = np.column_stack([nw[:, 1] * d[:, 0] - nw[:, 0] * d[:, 1], nw])
+        h_point = np.diag([float((wd[:, 0] * d[:, 0] + wd[:, 1] * d[:, 1]).sum()),
+                           wsum, wsum, wsum])
+        g_point = np.concatenate([[float((w * cross[:, 2]).sum())], (w[:, None] * e).sum(0)])
+    else:
+        plane = np.column_stack([np.cross(d, nw), nw])
+        h_point = np.zeros((6, 6))
+        h_point[:3, :3] = float((wd * d).sum()) * np.eye(3) - wd.T @ d
+        h_point[3:, 3:] = wsum * np.eye(3)
+        g_point = np.concatenate([(w[:, None] * cross).sum(0), (w[:, None] * e).sum(0)])
+    wp = plane * w[:, None]
+    hess = wp.T @ plane + lam * h_point
+    grad = wp.T @ r + lam * g_point
+    hess += 1e-9 * np.trace(hess) * np.eye(len(hess))
+    delta = -np.linalg.solve(hess, grad)
+    if mode == "se2z":
+        step_rot = rotation_z(float(delta[0]))
+        step_t = delta[1:4]
+    else:
+        omega = delta[:3]
+        angle = float(np.linalg.norm(omega))
+        if angle < 1e-12:
+            step_rot = np.eye(3)
+        else:
+            k = omega / angle
+            kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+            step_rot = np.eye(3) + math.sin(angle) * kx + (1 - math.cos(angle)) * kx @ kx
+        step_t = delta[3:6]
+    return _homogeneous(step_rot @ rot, step_rot @ (trans - c) + c + step_t)
+
+
+class _View(NamedTuple):
+    """The camera: its position (3,) in the target frame and an optional occlusion test."""
+
+    position: np.ndarray
+    test: Callable[[np.ndarray], np.ndarray] | None = None
+
+
+def _visible(transform: np.ndarray, src: np.ndarray, normals: np.ndarray | None,
+             cam: _View | None) -> np.ndarray:
+    if cam is None or normals is None:
+        return np.ones(len(src), dtype=bool)
+    cam_src = (cam.position - transform[:3, 3]) @ transform[:3, :3]
+    mask = facing_mask(src, normals, cam_src)
+    if cam.test is not None and mask.any():
+        where = np.flatnonzero(mask)
+        mask[where] = np.asarray(cam.test(src[where] @ transform[:3, :3].T + transform[:3, 3]),
+                                 dtype=bool)
+    return mask
+
+
+def _reverse_subset(transform: np.ndarray, src: np.ndarray, normals: np.ndarray | None,
+                    cam: _View | None, reverse_points: int | None) -> np.ndarray:
+    """Indices of the source points used for source-to-target pairs.
+
+    The visible ones; with a cap, the first ``reverse_points`` visible ones, found by testing
+    only a prefix of the (shuffled) source four times the cap long.
+    """
+    pool = len(src) if reverse_points is None else min(len(src), 4 * int(reverse_points))
+    vis = np.flatnonzero(_visible(transform, src[:pool],
+                                  None if normals is None else normals[:pool], cam))
+    return vis if reverse_points is None else vis[:int(reverse_points)]
+
+
+def _pairs(transform, src, tgt, s_tree, t_tree, trim, w_ts, w_st, normals, cam,
+           reverse_points=None):
+    """Trimmed pairs both ways: (residual, source pts, target pts, weights, source indices)."""
+    rot, trans = transform[:3, :3], transform[:3, 3]
+    tgt_in_src = (tgt - trans) @ rot
+    p_idx, q_parts, w_parts = [], [], []
+    residual = 0.0
+    if w_ts > 0:
+        dist, idx = s_tree.query(tgt_in_src, k=1)
+        if trim < 1.0:
+            keep = _trimmed(dist, trim)
+            idx, dist, q = idx[keep], dist[keep], tgt[keep]
+        else:
+            q = tgt
+        p_idx.append(idx)
+        q_parts.append(q)
+        w_parts.append(np.full(len(idx), w_ts / max(len(idx), 1)))
+        residual += w_ts * float(dist.mean())
+    if w_st > 0:
+        vis = _reverse_subset(transform, src, normals, cam, reverse_points)
+        if len(vis):
+            dist, idx = t_tree.query(src[vis] @ rot.T + trans, k=1)
+            if trim < 1.0:
+                keep = _trimmed(dist, trim)
+                vis, idx, dist = vis[keep], idx[keep], dist[keep]
+            p_idx.append(vis)
+            q_parts.append(t_tree.data[idx])
+            w_parts.append(np.full(len(vis), w_st / max(len(vis), 1)))
+            residual += w_st * float(dist.mean())
+        else:
+            residual += w_st * 1e3
+    idx_all = np.concatenate(p_idx)
+    return (residual / (w_ts + w_st), src[idx_all], np.concatenate(q_parts),
+            np.concatenate(w_parts), idx_all)
+
+
+def _full_cost(transform, src, tgt, s_tree, t_tree, w_ts, w_st, normals, cam,
+               reverse_points=None) -> float:
+    total = 0.0
+    if w_ts > 0:
+        inv = invert(transform)
+        total += w_ts * float(s_tree.query(tgt @ inv[:3, :3].T + inv[:3, 3], k=1)[0].mean())
+    if w_st > 0:
+        vis = _reverse_subset(transform, src, normals, cam, reverse_points)
+        if not len(vis):
+            return math.inf
+        moved = src[vis] @ transform[:3, :3].T + transform[:3, 3]
+        total += w_st * float(t_tree.query(moved, k=1)[0].mean())
+    return total / (w_ts + w_st)
+
+
+def align(
+    source: np.ndarray,
+    target: np.ndarray,
+    *,
+    mode: str = "se3",
+    tilts: tuple[np.ndarray, ...] = (np.eye(3),),
+    starts: int = 3,
+    max_iterations: int = 30,
+    trim: float = 0.9,
+    target_to_source: float = 1.0,
+    source_to_target: float = 1.0,
+    source_normals: np.ndarray | None = None,
+    camera: np.ndarray | None = None,
+    source_tree: cKDTree | None = None,
+    target_tree: cKDTree | None = None,
+    metric: str = "point",
+    point_weight: float = 0.1,
+    reverse_points: int | None = None,
+    evaluate_final: bool = True,
+    visibility: Callable[[np.ndarray], np.ndarray] | None = None,
+) -> Alignment:
+    """PCA initial alignment, then ICP from the best few starts; the best result by Chamfer.
+
+    Every :func:`pca_candidates` transform is scored by the weighted Chamfer distance without
+    iterating; ICP then runs from the ``starts`` best ones, and the alignment with the lowest
+    final Chamfer distance wins. Arguments are as in :func:`icp`; ``tilts`` are the fixed
+    source tilts tried in ``"se2z"`` mode (add a roll of pi to allow an upside-down object).
+    """
+    _check_mode(mode)
+    src = as_cloud(source, "source cloud")
+    tgt = as_cloud(target, "target cloud")
+    s_tree = source_tree or cKDTree(src)
+    t_tree = target_tree or cKDTree(tgt)
+    cam = None if camera is None else _View(np.asarray(camera, dtype=np.float64).reshape(3),
+                                            visibility)
+    candidates = pca_candidates(src, tgt, mode=mode, tilts=tilts)
+    scored: list[tuple[float, int, np.ndarray]] = []
+    for init in candidates:
+        cost = _full_cost(init, src, tgt, s_tree, t_tree, target_to_source, source_to_target,
+                          source_normals, cam, reverse_points)
+        scored.append((cost, len(scored), init))
+    scored.sort(key=lambda item: (item[0], item[1]))
+    best: Alignment | None = None
+    for _, _, init in scored[:max(1, int(starts))]:
+        result = icp(src, tgt, init, mode=mode, max_iterations=max_iterations, trim=trim,
+                     target_to_source=target_to_source, source_to_target=source_to_target,
+                     source_normals=source_normals, camera=camera, source_tree=s_tree,
+                     target_tree=t_tree, metric=metric, point_weight=point_weight,
+                     reverse_points=reverse_points, evaluate_final=evaluate_final,
+                     visibility=visibility)
+        if best is None or result.chamfer < best.chamfer:
+            best = result
+    assert best is not None
+    return best
