@@ -124,6 +124,8 @@ class ToolEnv(gym.Env, EzPickle):
         self._obs_kp = np.array([self._kp_names.index("grasp"), self._kp_names.index("contact")])
         self._renderer: mujoco.Renderer | None = None
         self._unstable = False
+        self._memo: dict[str, Any] = {}
+        self._memo_time = -1.0
         self._cache_ids()
         mujoco.mj_forward(self.model, self.data)
         self.action_space = self._make_action_space()
@@ -190,6 +192,7 @@ class ToolEnv(gym.Env, EzPickle):
         super().reset(seed=seed)
         mujoco.mj_resetData(self.model, self.data)
         self._unstable = False
+        self._memo_time = -1.0
         self._reset_robot()
         self._reset_task()
         mujoco.mj_forward(self.model, self.data)
@@ -243,6 +246,20 @@ class ToolEnv(gym.Env, EzPickle):
             return False
         peak = float(np.max(np.abs(d.qvel)))
         return peak < _MAX_QVEL  # NaN compares False
+
+    def memo(self, key: str, compute):
+        """``compute()``, cached until the simulation state changes (keyed on sim time).
+
+        Tasks use it for queries that observation, evaluation and reward all need in one step
+        (contact analysis, for example), so each runs once per state.
+        """
+        now = self.data.time
+        if self._memo_time != now:
+            self._memo_time = now
+            self._memo.clear()
+        if key not in self._memo:
+            self._memo[key] = compute()
+        return self._memo[key]
 
     @property
     def unstable(self) -> bool:

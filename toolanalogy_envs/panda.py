@@ -79,6 +79,13 @@ def _add_tcp_site(spec: mujoco.MjSpec) -> None:
                   rgba=[1, 0, 0, 0.5], group=4)
 
 
+def _as_slice(ids: np.ndarray) -> slice | np.ndarray:
+    """A slice equal to a run of consecutive ids, else the ids themselves."""
+    if len(ids) and np.all(np.diff(ids) == 1):
+        return slice(int(ids[0]), int(ids[-1]) + 1)
+    return ids
+
+
 @functools.lru_cache(maxsize=1)
 def _ik_model() -> mujoco.MjModel:
     spec = robot_spec("panda")
@@ -148,6 +155,10 @@ class PandaToolEnv(ToolEnv):
         self._tcp = m.site("tcp").id
         self._arm_act = np.array([m.actuator(f"actuator{i}").id for i in range(1, 8)])
         self._grip_act = m.actuator("actuator8").id
+        # Hot paths index with slices (views, no copies) when the ids are contiguous.
+        self._arm_q = _as_slice(self._arm_qadr)
+        self._arm_v = _as_slice(self._arm_vadr)
+        self._arm_u = _as_slice(self._arm_act)
         self._ctrl_lo = m.actuator_ctrlrange[self._arm_act, 0]
         self._ctrl_hi = m.actuator_ctrlrange[self._arm_act, 1]
         self.table_geom = m.geom("table_top").id
@@ -206,7 +217,7 @@ class PandaToolEnv(ToolEnv):
         (4,)); returns arm joint targets (7,) [rad]."""
         m, d = self.model, self.data
         mujoco.mj_jacSite(m, d, self._jac[:3], self._jac[3:], self._tcp)
-        jac = self._jac[:, self._arm_vadr]
+        jac = self._jac[:, self._arm_v]
         cur = self._quat_tmp2
         mujoco.mju_mat2Quat(cur, d.site_xmat[self._tcp])
         mujoco.mju_negQuat(cur, cur)
@@ -218,12 +229,12 @@ class PandaToolEnv(ToolEnv):
         gram = jac @ jac.T
         gram.flat[::7] += damping**2
         dq = jac.T @ np.linalg.solve(gram, err)
-        return d.qpos[self._arm_qadr] + dq
+        return d.qpos[self._arm_q] + dq
 
     # ------------------------------------------------------------------ low-level API (skills)
     def set_arm_target(self, q: np.ndarray) -> None:
         """Joint position targets (7,) [rad] for the arm actuators (clipped to their ranges)."""
-        self.data.ctrl[self._arm_act] = np.minimum(np.maximum(q, self._ctrl_lo), self._ctrl_hi)
+        self.data.ctrl[self._arm_u] = np.minimum(np.maximum(q, self._ctrl_lo), self._ctrl_hi)
 
     def set_gripper(self, opening: float) -> None:
         """Gripper command: 0 closes fully, 1 opens to 8 cm."""
@@ -262,6 +273,6 @@ class PandaToolEnv(ToolEnv):
         quat = self._quat_obs
         mujoco.mju_mat2Quat(quat, d.site_xmat[self._tcp])
         q = d.qpos
-        return np.concatenate([q[self._arm_qadr], d.qvel[self._arm_vadr],
+        return np.concatenate([q[self._arm_q], d.qvel[self._arm_v],
                                (q[self._finger_qadr[0]] + q[self._finger_qadr[1]],),
                                d.site_xpos[self._tcp], quat])

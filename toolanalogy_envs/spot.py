@@ -65,6 +65,7 @@ _RAY_TOP = 2.5  # [m] height the terrain rays start from (above any platform)
 _SPAWN_CLEARANCE = 0.005  # [m] feet start this far above the surface under them
 _RAISED = 0.02  # [m] terrain this much above (or off) the current level is a step
 _EDGE_MARGIN = 0.03  # [m] front feet keep a foot radius plus this from a top's far edge
+MAX_STEP_HEIGHT = 0.30  # [m] the highest step Spot's stair controller climbs (Boston Dynamics spec)
 STEP_SETBACK = 0.12  # [m] front feet land this far past the near edge of a step
 
 
@@ -215,6 +216,8 @@ class SpotToolEnv(ToolEnv):
 
     def _cache_ids(self) -> None:
         m = self.model
+        self._geom_masks: dict[bytes, np.ndarray] = {}
+        self._foot_index: np.ndarray | None = None
         self._base_qadr = m.jnt_qposadr[m.joint("freejoint").id]
         self._base_vadr = m.jnt_dofadr[m.joint("freejoint").id]
         self._leg_qadr, self._leg_vadr = _joint_addresses(m, LEG_JOINTS)
@@ -291,7 +294,9 @@ class SpotToolEnv(ToolEnv):
         ``x_from`` until its front feet reach ``x_stop``, stepping up onto what is in the way.
 
         The controller looks at the terrain height on the walking line (downward rays 1 cm
-        apart). If a surface rises more than 2 cm above the floor before ``x_stop``, the front
+        apart). Like Spot's own stair controller it climbs steps of at most
+        :data:`MAX_STEP_HEIGHT`; in front of a higher surface it stops with its front feet on the
+        floor. If a surface rises more than 2 cm above the floor before ``x_stop``, the front
         feet step onto it :data:`STEP_SETBACK` past its near edge and walk on along its top
         while the top stays level (within 2 cm) one foot radius and a margin ahead, up to
         ``x_stop``. Otherwise they stop at ``x_stop``. The rear feet stand on the terrain one body
@@ -310,7 +315,17 @@ class SpotToolEnv(ToolEnv):
         heights = np.array([self.terrain_height(x, line_y) for x in xs])
         raised = np.flatnonzero(heights > _RAISED)
         front_x = x_stop
-        if len(raised):
+        first_step = float(np.max(heights[raised[0]:raised[0] + 5])) if len(raised) else 0.0
+        if len(raised) and first_step > MAX_STEP_HEIGHT:
+            # Too high to step onto: the walk stops with the front feet on the floor before it.
+            front_x = float(xs[raised[0]])
+            for _ in range(200):  # back off (at most 2 m) until the feet have floor under them
+                front_x -= step
+                if self._footprint_height(front_x - FOOT_RADIUS - _EDGE_MARGIN, line_y) <= _RAISED \
+                        and self._footprint_height(front_x, line_y) <= _RAISED:
+                    break
+            front_x -= FOOT_RADIUS + _EDGE_MARGIN
+        elif len(raised):
             front_x = min(xs[raised[0]] + STEP_SETBACK, x_stop)
             level = self.terrain_height(front_x, line_y)
             lookahead = FOOT_RADIUS + _EDGE_MARGIN
@@ -419,16 +434,23 @@ class SpotToolEnv(ToolEnv):
 
     def foot_contacts(self, geoms: np.ndarray) -> np.ndarray:
         """Per foot (4,) bool, FL FR HL HR: does the foot touch any geom in ``geoms``?"""
-        ncon = self.data.ncon
         touching = np.zeros(len(FEET), dtype=bool)
+        ncon = self.data.ncon
         if ncon == 0:
             return touching
+        key = np.asarray(geoms, dtype=np.int64).tobytes()
+        is_other = self._geom_masks.get(key)
+        if is_other is None:  # a lookup table per geom set, built once
+            is_other = np.zeros(self.model.ngeom, dtype=bool)
+            is_other[np.asarray(geoms, dtype=np.int64)] = True
+            self._geom_masks[key] = is_other
+        if self._foot_index is None:
+            self._foot_index = np.full(self.model.ngeom, -1, dtype=np.int64)
+            self._foot_index[np.asarray(self.foot_geom_ids)] = np.arange(len(self.foot_geom_ids))
         pairs = self.data.contact.geom[:ncon]
-        others = np.asarray(geoms)
-        for i, foot in enumerate(self.foot_geom_ids):
-            hit = ((pairs[:, 0] == foot) & np.isin(pairs[:, 1], others)) | \
-                  ((pairs[:, 1] == foot) & np.isin(pairs[:, 0], others))
-            touching[i] = bool(hit.any())
+        f0, f1 = self._foot_index[pairs[:, 0]], self._foot_index[pairs[:, 1]]
+        touching[f0[(f0 >= 0) & is_other[pairs[:, 1]]]] = True
+        touching[f1[(f1 >= 0) & is_other[pairs[:, 0]]]] = True
         return touching
 
     def _robot_obs(self) -> np.ndarray:

@@ -255,6 +255,9 @@ class ToolPullEnv(PandaToolEnv):
 
         That is, the gripper alone carries the tool (the latch behind the success test).
         """
+        return self.memo("tool_held", self._tool_held)
+
+    def _tool_held(self) -> bool:
         ncon = self.data.ncon
         if ncon == 0:
             return False

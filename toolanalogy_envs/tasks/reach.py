@@ -404,6 +404,9 @@ class ToolReachEnv(SpotToolEnv):
     def front_feet_on_platform(self) -> np.ndarray:
         """Per front foot (2,) bool, FL FR: standing on the platform, i.e. touching it and not
         the floor (a foot on the floor that grazes the platform's side does not count)."""
+        return self.memo("front_feet_on_platform", self._front_feet_on_platform).copy()
+
+    def _front_feet_on_platform(self) -> np.ndarray:
         on_tool = self.foot_contacts(self.tool_geom_ids)[:2]
         on_floor = self.foot_contacts(self._floor_geoms)[:2]
         return on_tool & ~on_floor

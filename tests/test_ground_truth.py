@@ -1,0 +1,138 @@
+"""Tests for ground_truth.py (and the ``toolanalogy gt`` command)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from toolanalogy_reasoner.errors import SweepError
+from toolanalogy_reasoner.ground_truth import (
+    GroundTruth,
+    ObjectTruth,
+    ground_truth,
+    label_for,
+    library_objects,
+    save_ground_truth,
+)
+from toolanalogy_reasoner.sweeps import SerialExecutor
+
+OBJECTS = ("black_iron_crowbar", "selfie_stick")  # two pull library objects
+SEEDS = 2
+
+
+def _must_not_run(task, tool, *, seed, mass):
+    raise AssertionError(f"rollout {task}/{tool.name}/seed {seed} ran although it was stored")
+
+
+def _half_the_seeds(task, tool, *, seed, mass):
+    """A stand-in physics: the selfie stick succeeds on even seeds, everything else fails."""
+    return {"success": tool.name == "selfie_stick" and seed % 2 == 0, "unstable": False,
+            "metrics": {"seed_metric": float(seed), "flag": seed < 2}}
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory):
+    return tmp_path_factory.mktemp("gt") / "sweeps.sqlite"
+
+
+@pytest.fixture(scope="module")
+def first_run(store):
+    return ground_truth(
+        "pull", seeds=SEEDS, objects=OBJECTS, store=store, executor=SerialExecutor(),
+        progress=False,
+    )
+
+
+def test_the_first_run_simulates_every_object_on_every_seed(first_run):
+    assert first_run.n_run == len(OBJECTS) * SEEDS
+    assert first_run.n_skipped == 0
+    assert first_run.env_id == "ToolPull-v0"
+    assert list(first_run.objects) == sorted(OBJECTS)
+
+
+def test_the_json_has_one_entry_per_object_with_rates_in_0_1(first_run, tmp_path):
+    json_path, md_path = save_ground_truth(first_run, tmp_path)
+    assert json_path.name == "gt_pull.json" and md_path.name == "gt_pull.md"
+    data = json.loads(json_path.read_text())
+    assert set(data) == set(OBJECTS)
+    for entry in data.values():
+        assert {"success_rate", "n", "label", "seeds"} <= set(entry)
+        assert 0.0 <= entry["success_rate"] <= 1.0
+        assert entry["n"] == SEEDS and entry["seeds"] == list(range(SEEDS))
+        assert entry["success_rate"] == sum(entry["successes"]) / entry["n"]
+        assert entry["label"] == ("suitable" if entry["success_rate"] >= 0.5 else "unsuitable")
+    text = md_path.read_text()
+    assert all(f"| {name} |" in text for name in OBJECTS)
+
+
+def test_a_rerun_is_answered_from_the_store_without_any_rollout(first_run, store):
+    again = ground_truth(
+        "pull", seeds=SEEDS, objects=OBJECTS, store=store, executor=SerialExecutor(),
+        progress=False, rollout_fn=_must_not_run, code_version=first_run.code_version,
+    )
+    assert again.n_run == 0 and again.n_skipped == len(OBJECTS) * SEEDS
+    assert again.to_json_dict() == first_run.to_json_dict()
+
+
+def test_the_cli_writes_the_table_and_files_and_reuses_the_store(first_run, store, tmp_path,
+                                                                 capsys):
+    from toolanalogy_reasoner.cli import main
+
+    code = main(["gt", "--task", "pull", "--seeds", str(SEEDS), "--objects", *OBJECTS,
+                 "--store", str(store), "--out", str(tmp_path), "--workers", "0",
+                 "--no-progress"])
+    out = capsys.readouterr().out
+    assert code == 0
+    assert "0 rollouts run" in out
+    for name in OBJECTS:
+        assert name in out
+    data = json.loads((tmp_path / "gt_pull.json").read_text())
+    assert data == first_run.to_json_dict()
+
+
+def test_the_cli_help_explains_the_command(capsys):
+    from toolanalogy_reasoner.cli import main
+
+    with pytest.raises(SystemExit):
+        main(["gt", "--help"])
+    help_text = capsys.readouterr().out
+    assert "suitable at >= 50%" in help_text and "--store" in help_text
+
+
+def test_rates_labels_and_metrics_come_from_the_rollouts(tmp_path):
+    gt = ground_truth("pull", seeds=4, objects=OBJECTS, store=tmp_path / "s.sqlite",
+                      executor=SerialExecutor(), progress=False, rollout_fn=_half_the_seeds,
+                      code_version="test-half")
+    stick, bar = gt.objects["selfie_stick"], gt.objects["black_iron_crowbar"]
+    assert stick.successes == (True, False, True, False) and stick.success_rate == 0.5
+    assert stick.label == "suitable" and bar.label == "unsuitable"
+    assert stick.metrics == {"flag": 0.5, "seed_metric": 1.5}  # means over the seeds
+
+
+def test_the_label_is_suitable_from_fifty_percent_on():
+    assert label_for(0.5) == "suitable"
+    assert label_for(1.0) == "suitable"
+    assert label_for(0.49) == "unsuitable"
+    with pytest.raises(SweepError, match="in \\[0, 1\\]"):
+        label_for(1.2)
+
+
+def test_balance_needs_two_objects_of_each_label():
+    def truth(name, wins):
+        return ObjectTruth(name, 1.0, (0, 1), tuple(i < wins for i in range(2)), 0, {})
+
+    objects = {n: truth(n, w) for n, w in (("a", 2), ("b", 1), ("c", 0), ("d", 0))}
+    gt = GroundTruth("pull", "ToolPull-v0", objects, "v", 0, 8)
+    assert gt.names("suitable") == ["a", "b"] and gt.balanced
+    del objects["b"]
+    gt = GroundTruth("pull", "ToolPull-v0", objects, "v", 0, 6)
+    assert not gt.balanced and "fewer than 2 suitable" in gt.balance_message()
+
+
+def test_objects_of_another_task_and_bad_seeds_are_refused(store):
+    assert "walking_cane" in library_objects("pull")
+    with pytest.raises(SweepError, match="not library objects of the pull task"):
+        ground_truth("pull", seeds=1, objects=["plastic_cup"], store=store, progress=False)
+    with pytest.raises(SweepError, match="seeds"):
+        ground_truth("pull", seeds=0, objects=OBJECTS, store=store, progress=False)

@@ -1,0 +1,235 @@
+"""Tests for perception/observe.py, perception/completion.py and perception/mass.py."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import trimesh
+from scipy.spatial import cKDTree
+
+from toolanalogy_envs import make_tool
+from toolanalogy_envs.errors import UnknownNameError
+from toolanalogy_reasoner.perception import (
+    CameraPose,
+    PerceptionError,
+    complete_symmetric,
+    estimate_mass,
+    observe_object,
+)
+from toolanalogy_reasoner.perception.completion import reflect
+from toolanalogy_reasoner.perception.mass import payload_wrench
+
+
+def _true_surface(task: str, name: str, seed: int, n: int = 20000) -> np.ndarray:
+    """Dense samples (n, 3) [m] of the object's true surface where the task put it (test-only
+    ground truth, read from the simulator)."""
+    env = gym.make({"pull": "ToolPull-v0", "reach": "ToolReach-v0"}[task], tool=name).unwrapped
+    env.reset(seed=seed)
+    pos, rot = env.tool_pose()
+    env.close()
+    samples, _ = trimesh.sample.sample_surface_even(env.tool.mesh, n, seed=0)
+    return samples @ rot.T + pos
+
+
+# ----------------------------------------------------------------------------- observe
+@pytest.fixture(scope="module")
+def stick_view():
+    return observe_object("pull", "hockey_stick", seed=0)
+
+
+@pytest.fixture(scope="module")
+def stick_surface():
+    return _true_surface("pull", "hockey_stick", 0)
+
+
+@pytest.fixture(scope="module")
+def box_view():
+    return observe_object("reach", "step_box", seed=0)
+
+
+@pytest.fixture(scope="module")
+def box_surface():
+    return _true_surface("reach", "step_box", 0)
+
+
+def test_the_cloud_is_world_frame_points_on_the_objects_surface(stick_view, stick_surface):
+    pts = stick_view.points
+    assert pts.shape == (2048, 3) and np.isfinite(pts).all()
+    dist, _ = cKDTree(stick_surface).query(pts)
+    assert np.percentile(dist, 99) < 0.004  # [m] back-projection error, 20k-sample spacing
+    assert abs(stick_view.support_height) < 0.003  # the table top is z = 0
+
+
+def test_the_cloud_is_partial_it_sees_only_the_camera_side(box_view, box_surface):
+    dist, _ = cKDTree(box_view.points).query(box_surface)
+    covered = np.mean(dist < 0.01)
+    assert 0.2 < covered < 0.8  # one view of a box sees its top and two of its four walls
+
+
+def test_the_close_up_sees_far_more_of_the_object_than_the_overview(stick_view):
+    overview = observe_object("pull", "hockey_stick", seed=0, camera="overview", n_points=256)
+    assert stick_view.n_visible > 5 * overview.n_visible > 0
+    assert overview.points.shape == (256, 3)
+
+
+def test_the_cloud_is_deterministic_and_does_not_depend_on_the_mass(stick_view):
+    heavy = observe_object("pull", make_tool("hockey_stick").with_mass(2.0), seed=0)
+    np.testing.assert_array_equal(heavy.points, stick_view.points)
+    fields = {f.name for f in dataclasses.fields(heavy)}
+    assert fields == {"points", "camera", "depth", "mask", "support_height", "seed", "task",
+                      "n_visible"}
+
+
+def test_spot_standing_on_the_platform_is_kept_out_of_the_view(box_view, box_surface):
+    dist, _ = cKDTree(box_surface).query(box_view.points)
+    assert box_view.n_visible > 5000
+    assert np.percentile(dist, 99) < 0.006
+
+
+def test_projecting_back_projected_pixels_returns_the_pixels(stick_view):
+    cam = stick_view.camera
+    v, u = np.nonzero(stick_view.mask)
+    pts = cam.back_project(stick_view.depth, stick_view.mask)
+    uv, depth = cam.project(pts)
+    np.testing.assert_allclose(uv, np.stack([u, v], axis=1), atol=1e-6)
+    np.testing.assert_allclose(depth, stick_view.depth[v, u], rtol=1e-6)
+
+
+def test_bad_observation_requests_fail_clearly():
+    with pytest.raises(PerceptionError, match="n_points"):
+        observe_object("pull", "hockey_stick", seed=0, n_points=0)
+    with pytest.raises(UnknownNameError, match="overview"):
+        observe_object("pull", "hockey_stick", seed=0, camera="wrist")
+    with pytest.raises(PerceptionError, match="straight up or down"):
+        CameraPose.look_at([0, 0, 1], [0, 0, 0])
+
+
+# ----------------------------------------------------------------------------- completion
+def test_completion_finds_the_mirror_plane_of_a_symmetric_cloud():
+    rng = np.random.default_rng(0)
+    box = trimesh.creation.box(extents=(0.4, 0.1, 0.05))
+    pts, _ = trimesh.sample.sample_surface(box, 3000, seed=1)
+    yaw = 0.5
+    rot = np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]])
+    centre = np.array([0.3, -0.2, 0.025])
+    pts = pts @ rot.T + centre + rng.normal(0, 1e-4, (3000, 3))
+    result = complete_symmetric(pts)
+    axes = rot[:, :2].T  # the box's two horizontal axes, in the world
+    assert abs(result.normal[2]) < 1e-12  # table prior: a vertical plane
+    assert np.max(np.abs(axes @ result.normal)) > np.cos(np.radians(3.0))
+    # the mirror image lands on the box's own faces (in box coordinates, on the boundary)
+    local = (result.reflected - centre) @ rot
+    on_face = np.max(np.abs(local) / [0.2, 0.05, 0.025], axis=1)
+    assert np.percentile(np.abs(on_face - 1.0), 95) < 0.05
+    assert result.points.shape == (6000, 3)
+
+
+def test_completion_fills_in_the_hidden_walls_of_the_box():
+    view = observe_object("pull", "step_box", seed=0)  # a box alone on the Panda's table
+    surface = _true_surface("pull", "step_box", 0)
+    result = complete_symmetric(view, max_planes=2)
+
+    def coverage(points):
+        dist, _ = cKDTree(points).query(surface)
+        return np.mean(dist < 0.01)
+
+    assert coverage(result.points) > coverage(view.points) + 0.2
+    dist, _ = cKDTree(surface).query(result.reflected)
+    assert np.percentile(dist, 90) < 0.01  # the added points lie on the real (hidden) walls
+    assert result.accepted == (True, True)
+    assert all(abs(n[2]) < 1e-12 for n, _ in result.planes)
+    assert max(result.violation) < 0.05
+
+
+def test_completion_adds_nothing_when_the_mirror_image_contradicts_the_view(stick_view):
+    # The hockey stick's blade is angled: mirrored, it would lie where the camera saw table.
+    result = complete_symmetric(stick_view)
+    assert not result.symmetric and result.violation[0] > 0.25
+    assert len(result.reflected) == 0
+    np.testing.assert_array_equal(result.points, stick_view.points)
+
+
+def test_reflection_is_an_involution():
+    pts = np.random.default_rng(0).normal(size=(50, 3))
+    normal, point = np.array([1.0, 2.0, 0.0]), np.array([0.1, 0.2, 0.3])
+    np.testing.assert_allclose(reflect(reflect(pts, normal, point), normal, point), pts)
+
+
+def test_completion_refuses_an_empty_cloud():
+    with pytest.raises(PerceptionError, match="at least 3"):
+        complete_symmetric(np.zeros((0, 3)))
+    with pytest.raises(PerceptionError, match="prior"):
+        complete_symmetric(np.zeros((5, 3)), prior="sideways")
+
+
+# ----------------------------------------------------------------------------- mass
+@pytest.fixture(scope="module")
+def stick_mass():
+    return estimate_mass("pull", "hockey_stick", seed=0)
+
+
+@pytest.mark.parametrize(
+    ("task", "name"), [("pull", "selfie_stick"), ("scoop", "metal_serving_spoon")]
+)
+def test_library_objects_are_weighed_within_ten_percent(task, name):
+    est = estimate_mass(task, name, seed=1)
+    assert est.lifted and not est.saturated and not est.lower_bound
+    assert est.kg == pytest.approx(make_tool(name).mass, rel=0.10)
+
+
+def test_the_hockey_stick_weighs_its_0_33_kg(stick_mass):
+    assert stick_mass.lifted and not stick_mass.saturated
+    assert stick_mass.kg == pytest.approx(0.33, rel=0.10)
+    # the payload's centre of mass lies along the stick, away from the grasp
+    assert 0.1 < np.linalg.norm(stick_mass.details["com_offset"][:2]) < 0.35
+
+
+def test_the_estimate_follows_the_simulated_mass_so_it_comes_from_torques(stick_mass):
+    light = estimate_mass("pull", make_tool("hockey_stick").with_mass(0.2), seed=0)
+    assert light.lifted
+    assert light.kg == pytest.approx(0.2, rel=0.10)
+    assert stick_mass.kg - light.kg > 0.1
+
+
+def test_a_too_heavy_object_is_flagged_and_gives_a_lower_bound():
+    est = estimate_mass("pull", "blue_iron_crowbar", seed=0)
+    assert est.lower_bound and not est.lifted
+    assert est.kg < 3.0
+
+
+def test_an_object_the_gripper_cannot_take_weighs_nothing():
+    est = estimate_mass("reach", "step_box", seed=0)  # 40 cm wide: the fingers land on its top
+    assert not est.lifted and est.lower_bound
+    assert est.kg < 0.05
+
+
+def test_the_wrench_fit_inverts_the_jacobian_transpose():
+    from toolanalogy_envs.panda import PANDA_HOME
+
+    q = np.concatenate([PANDA_HOME, [0.01, 0.01]])
+    w_true = np.array([0.3, -0.2, -0.33 * 9.81, 0.05, -0.4, 0.02])
+    w_zero, _ = payload_wrench(q, np.zeros(7))
+    assert np.allclose(w_zero, 0.0)
+    import mujoco
+
+    from toolanalogy_envs.panda import _ik_model
+
+    model = _ik_model()
+    data = mujoco.MjData(model)
+    data.qpos[:] = q
+    mujoco.mj_forward(model, data)
+    jac = np.zeros((6, model.nv))
+    mujoco.mj_jacSite(model, data, jac[:3], jac[3:], model.site("tcp").id)
+    w, residual = payload_wrench(q, -jac[:, :7].T @ w_true)
+    np.testing.assert_allclose(w, w_true, atol=1e-8)
+    assert residual < 1e-8
+
+
+def test_bad_mass_requests_fail_clearly():
+    with pytest.raises(PerceptionError, match="torque_noise"):
+        estimate_mass("pull", "hockey_stick", seed=0, torque_noise=-1.0)
+    with pytest.raises(UnknownNameError):
+        estimate_mass("juggle", "hockey_stick", seed=0)
