@@ -228,3 +228,55 @@ def test_handle_axis_follows_the_shaft_even_when_the_shaft_is_thick():
         tool = te.make_tool(name)
         axis = handle_axis(tool_surface_points(tool), tool.keypoints["grasp"])
         assert abs(axis[0]) > 0.99, (name, axis)
+
+
+# ---------------------------------------------------------------------- long tools, at an angle
+def _long_hooked_stick() -> te.Tool:
+    from toolanalogy_envs.objects.sources import hockey_stick_assembly
+
+    return te.Tool.from_assembly(hockey_stick_assembly(shaft_length=0.80), mass=0.33,
+                                 name="test_long_hooked_stick")
+
+
+@pytest.fixture(scope="module")
+def long_hooked() -> list[te.RolloutResult]:
+    tool = _long_hooked_stick()
+    return [te.rollout(ENV_ID, tool, seed=s) for s in SEEDS]
+
+
+def test_a_long_hooked_stick_is_held_at_an_angle_and_still_pulls_the_puck_in(long_hooked, hockey):
+    # Grasp -> contact is ~0.7 m: pulled radially the hand would have to pass ~0.1 m from the
+    # robot's axis. The skill turns the pulling line instead, so the arm can follow it.
+    wins = [r for r in long_hooked if r.success]
+    assert len(wins) >= 8, [(r.metrics["puck_radius"], r.metrics["pull_yaw"])
+                            for r in long_hooked]
+    for r in wins:
+        assert abs(r.metrics["pull_yaw"]) > 5.0  # [deg] not the radial pull
+        assert r.metrics["reach_margin"] >= 0.0
+        assert r.metrics["puck_pulled"] > 0.2  # [m]
+    # The short source stick fits almost radially: its behaviour is kept.
+    assert all(abs(r.metrics["pull_yaw"]) <= 3.0 for r in hockey)
+
+
+def test_the_pull_yaw_is_the_smallest_that_keeps_the_hand_in_the_workspace(env):
+    # Geometry only: with the returned yaw the planned TCP stays within the configured radii,
+    # and 1 deg less in the same sense would not.
+    env.reset(seed=0)
+    skill = PullSkill(env)
+    cfg = skill.config
+    puck = np.array([1.0, 0.0])
+    rel_tcp = np.array([-0.75, 0.0])  # the hand 0.75 m behind the contact, along the handle
+    land = np.array([cfg.behind_margin + env.layout.puck_radius, 0.0])
+    yaw, length, margin = skill._choose_pull_yaw(puck, rel_tcp, land, np.zeros(2), 1.0,
+                                                 lambda points, yaw: True)
+    assert margin >= 0.0 and 5.0 < np.degrees(yaw) < 45.0
+
+    def closest_hand(angle: float) -> float:
+        rot = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+        d = rot @ puck
+        path = np.linspace(0.0, 1.0, 101)[:, None]
+        hands = puck + rot @ land + rot @ rel_tcp - path * d * length
+        return float(np.linalg.norm(hands, axis=1).min())
+
+    assert closest_hand(yaw) >= cfg.hand_min_radius
+    assert closest_hand(yaw - np.radians(1.0)) < cfg.hand_min_radius

@@ -212,3 +212,19 @@ def test_a_candy_thrown_out_of_the_bowl_does_not_count(env):
     info = env.evaluate()
     assert info["candies_spilled"] == 1
     assert not info["is_success"]
+
+
+# ---------------------------------------------------------------------- the grasp direction
+def test_fingers_close_across_a_cup_rim_and_hold_it_through_the_lift():
+    """At a rim keypoint grasp->contact runs along the rim; the fingers must close across the
+    wall (from the local surface) and lift the cup without it turning over in the hand."""
+    for seed in (0, 1):
+        m = te.rollout(ENV_ID, "plastic_cup", seed=seed).metrics
+        assert m["grasp_closing_angle"] > 1.2  # [rad] turned from across grasp->contact
+        assert m["held_after_lift"] and m["tool_lift"] > 0.05  # [m]
+        assert m["grasp_slip_angle"] < 1.0  # [rad] it turned 1.6-1.8 rad with the old grasp
+
+
+def test_a_stick_handle_keeps_the_closing_direction_across_grasp_to_contact(spoon):
+    for r in spoon:
+        assert r.metrics["grasp_closing_angle"] < 0.1  # [rad]

@@ -10,14 +10,19 @@ Phases:
     1. Handle axis: principal axis of the tool surface near ``grasp`` (local geometry, so it
        works for any mesh); the fingers close across it, pointing down.
     2. Approach above the grasp point, descend, close the gripper, lift.
-    3. Measure the tool's pose in the hand. Turn hand and tool together about the vertical so
-       that the handle (its axis at the grasp, oriented towards ``contact``) points from the
-       robot at the puck; place the contact keypoint just behind the puck with the tool's
-       lowest point a few millimetres above the table.
-    4. Lower the tool *beside* the puck: it is offset sideways until its footprint clears the
-       puck, so it never lands on it; then, if the arm did reach that pose, slide sideways
-       into place behind the puck.
-    5. Pull straight back towards the robot until the puck would be well inside the reach line.
+    3. Measure the tool's pose in the hand. Choose the pulling line: it runs through the puck
+       along the handle (axis at the grasp, oriented towards ``contact``), turned about the
+       vertical from the robot-to-puck direction by the smallest yaw for which the hand stays
+       in the arm's workspace (``hand_min_radius``..``hand_max_radius`` from the robot's axis,
+       and IK finds the arm poses) from landing to the end of the pull. A short tool keeps the
+       radial line; a long one is held at an angle, so the hand passes beside the robot
+       instead of through its base. The yaw comes from the measured tool geometry only.
+    4. Carry the tool over its landing point (slowed so its far end is not swung fast),
+       re-measure it in the hand and correct, then lower it where its footprint clears the
+       puck: beside it (then slide in) or beyond it along the handle (then the pull itself
+       brings the hook round the puck, as a crook closed on both sides needs). It is never
+       swept across the puck, and only slid in if the arm reached the landing pose.
+    5. Pull along the line until the puck would be ``pull_to_radius`` from the robot's axis.
 """
 
 from __future__ import annotations
@@ -54,6 +59,16 @@ class PullSkillConfig:
         placement_tolerance: Largest TCP error at the lowering pose for which the tool is
             slid in behind the puck [m]; beyond it the arm could not reach the pose.
         pull_to_radius: Puck distance from the robot's axis the pull aims for [m].
+        hand_min_radius: Least TCP distance from the robot's axis the pulling line may need [m]
+            (a top-down TCP near the table is not reachable much closer, ~0.3 m).
+        hand_max_radius: Largest such TCP distance [m] (top-down reach near the table ~0.8 m).
+        max_pull_yaw: Largest yaw of the pulling line from the radial direction [deg].
+        sweep_clearance: Least gap kept between the tool and the puck while it is slid or
+            pulled into place [m].
+        corrections: Re-measure-and-correct steps above the landing point.
+        max_arm_checks: Most yaws whose TCP path is verified with IK.
+        max_beyond_offset: Largest offset of the landing point past the target, along the
+            handle [m].
         close_time: Time given to the gripper to close [s].
         speed: TCP speed of free moves [m/s].
         slow_speed: TCP speed near the table, for sliding and pulling [m/s].
@@ -62,14 +77,21 @@ class PullSkillConfig:
 
     approach_height: float = 0.08
     lift_height: float = 0.12
-    carry_height: float = 0.08
+    carry_height: float = 0.15
     table_clearance: float = 0.006
     min_tcp_height: float = 0.010
     behind_margin: float = 0.015
     side_clearance: float = 0.015
     max_side_offset: float = 0.30
+    max_beyond_offset: float = 0.30
     placement_tolerance: float = 0.02
     pull_to_radius: float = 0.60
+    hand_min_radius: float = 0.33
+    hand_max_radius: float = 0.78
+    max_pull_yaw: float = 60.0
+    sweep_clearance: float = 0.002
+    corrections: int = 2
+    max_arm_checks: int = 25
     close_time: float = 0.35
     speed: float = 0.7
     slow_speed: float = 0.4
@@ -134,7 +156,8 @@ class PullSkill(PandaSkill):
 
     # ------------------------------------------------------------------ helpers
     def _move(self, position: np.ndarray, rotation: np.ndarray, speed: float,
-              settle: float = 0.0, tolerance: float | None = None, guard: bool = False) -> bool:
+              settle: float = 0.0, tolerance: float | None = None, guard: bool = False,
+              lever: float = 0.0) -> bool:
         """Move the TCP along a straight line from where it is to a pose, at ``speed`` [m/s].
 
         The line is cut into 2 cm waypoints, each an IK solve warm-started from the last; joint
@@ -149,6 +172,9 @@ class PullSkill(PandaSkill):
             tolerance: If given, then also wait (at most 0.6 s) until the TCP is this close [m].
             guard: Stop as soon as a finger touches anything (a guarded descent); the arm then
                 holds the pose it has reached.
+            lever: Distance [m] from the TCP to the farthest point of a held tool; the move is
+                slowed so that this point, swung round by the hand's turn, also keeps to
+                ``speed`` (a long stick swung fast sags and sweeps the table).
 
         Returns:
             False if the simulation became unstable.
@@ -158,9 +184,9 @@ class PullSkill(PandaSkill):
         position = np.asarray(position, dtype=float)
         dist = float(np.linalg.norm(position - start_pos))
         waypoints = max(2, int(np.ceil(dist / _WAYPOINT_SPACING)))
-        duration = max(dist / speed, 0.1)
-        steps_per = max(1, int(round(duration / waypoints / env.model.opt.timestep)))
         rot_delta = mink.SO3.from_matrix(start_rot.T @ rotation).log()
+        duration = max((dist + lever * float(np.linalg.norm(rot_delta))) / speed, 0.1)
+        steps_per = max(1, int(round(duration / waypoints / env.model.opt.timestep)))
         q_plan = env.ik_qpos()
         q_prev = env.data.ctrl[env._arm_act].copy()
         for k in range(1, waypoints + 1):
@@ -217,11 +243,15 @@ class PullSkill(PandaSkill):
             ``grasp_width`` (finger gap after closing), ``lift_clearance`` (the tool's lowest
             point over the table after the lift), ``tool_lifted`` (how much that point rose),
             ``tool_tilt`` (downward pitch of grasp->contact after the lift),
-            ``held_after_lift``, ``side_offset`` (sideways offset of the lowering point),
+            ``held_after_lift``, ``side_offset`` / ``beyond_offset`` (offsets of the lowering
+            point from the target, sideways / past it along the handle), ``pull_yaw`` (the
+            pulling line's yaw from the radial, [deg]), ``reach_margin`` (planned TCP radius
+            margin [m], negative when no yaw fits and the radial pull is used),
             ``placement_error`` / ``placement_reached`` (TCP error at the lowering pose),
             ``contact_reach`` (contact keypoint's distance from the robot axis before the
-            pull), ``contact_beyond_puck`` (how far past the puck centre, radially, the
-            contact got), ``ik_failures`` and ``skill_completed`` (False: the sim blew up).
+            pull), ``contact_beyond_puck`` (how far past the puck centre, along the
+            pulling line, the contact got), ``ik_failures`` and ``skill_completed``
+            (False: the sim blew up).
         """
         m: dict[str, Any] = {"descent_blocked": False}
         self.metrics = m
@@ -272,6 +302,137 @@ class PullSkill(PandaSkill):
         m["held_after_lift"] = bool(env.tool_held())
         return True
 
+    def _plan_placement(self, rel_xy: np.ndarray, r_puck: float) -> tuple[np.ndarray, np.ndarray]:
+        """Where to lower the tool and how it then gets to its pulling pose.
+
+        Works in a frame centred on the puck whose first axis is the handle direction (grasp
+        towards contact, the reverse of the pull) and whose second axis is its left normal.
+        ``rel_xy`` is the tool's footprint (n, 2) [m] relative to its contact keypoint; at the
+        target the contact lies ``puck_radius + behind_margin`` beyond the puck on the first
+        axis.
+
+        Candidates, by growing offset (1 cm steps, the least travel past the puck first): land
+        the tool beside the puck (sideways) and/or beyond it (along the handle), slide it
+        sideways onto the pulling line, and let the pull itself bring the hook round the puck
+        (a crook closed on both sides cannot be slid in sideways, only entered along the
+        handle). A candidate is kept if the tool lands at least ``side_clearance`` from the
+        puck and neither the slide nor the pull's approach to the target crosses it (gap above
+        ``sweep_clearance``). With none (a tool whose target overlaps the puck, such as a
+        straight rod), the tool is lowered at the first spot beside the puck and pulled from
+        there: it is never swept across the puck.
+
+        Args:
+            rel_xy: Footprint (n, 2) [m] relative to the contact, in the frame above.
+            r_puck: Puck radius [m].
+
+        Returns:
+            The landing offset (2,) [m] of the contact from its target, and the slide (2,) [m]
+            done after landing, before the pull.
+        """
+        cfg = self.config
+        foot0 = rel_xy + np.array([r_puck + cfg.behind_margin, 0.0])
+        reach = cfg.max_side_offset + cfg.max_beyond_offset + 0.1
+        foot0 = foot0[np.linalg.norm(foot0, axis=1) < reach]  # only what can meet the puck
+
+        def gap(offsets: np.ndarray) -> np.ndarray:
+            """Least footprint-puck gap [m] for contact offsets (m, 2) from the target."""
+            diff = foot0[None, :, :] + offsets[:, None, :]
+            return np.sqrt(np.min(np.einsum("mni,mni->mn", diff, diff), axis=1)) - r_puck
+
+        def clear(start: np.ndarray, end: np.ndarray) -> bool:
+            # 1 cm steps: a wall thinner than that still overlaps the 7 cm puck for 8 cm.
+            n = max(1, int(np.ceil(np.linalg.norm(end - start) / 0.01)))
+            t = np.linspace(0.0, 1.0, n + 1)[1:, None]
+            return bool(np.all(gap(start + t * (end - start)) > cfg.sweep_clearance))
+
+        steps = np.round(np.arange(0.0, cfg.max_side_offset + 1e-9, 0.01), 3)
+        beyond = np.round(np.arange(0.0, cfg.max_beyond_offset + 1e-9, 0.01), 3)
+        fallback = None
+        if gap(np.zeros((1, 2)))[0] > cfg.sweep_clearance:  # else every path ends in the puck
+            for k in beyond:
+                line = np.array([k, 0.0])
+                if not clear(line, np.zeros(2)):
+                    continue
+                lands = np.array([[k, j] for step in steps
+                                  for j in ((step, -step) if step else (0.0,))])
+                for land in lands[gap(lands) > cfg.side_clearance]:
+                    if clear(land, line):
+                        return land, line - land
+        for step in steps:
+            for j in (step, -step):
+                if gap(np.array([[0.0, j]]))[0] > cfg.side_clearance:
+                    fallback = np.array([0.0, j])
+                    break
+            if fallback is not None:
+                break
+        if fallback is None:
+            fallback = np.zeros(2)
+        return fallback, np.zeros(2)
+
+    def _choose_pull_yaw(self, puck: np.ndarray, rel_tcp: np.ndarray, land: np.ndarray,
+                         slide: np.ndarray, prefer: float,
+                         arm_can_follow) -> tuple[float, float, float]:
+        """Smallest yaw of the pulling line that keeps the hand in the arm's workspace.
+
+        The pull runs along the handle (the hook meets the puck as it would in a straight
+        radial pull), but the line through the puck may be turned by a yaw about the vertical
+        away from the robot-to-puck direction: a long tool held radially would need the hand
+        closer to the robot's axis than the arm can go, and turning the line moves the hand
+        sideways instead. The pull stops when the puck would be ``pull_to_radius`` from the
+        axis (or at its closest approach on the line). A yaw fits when the TCP stays between
+        ``hand_min_radius`` and ``hand_max_radius`` from the axis at the landing point, through
+        the slide and all along the pull, and IK finds the arm poses for that TCP path with
+        the turned hand (``arm_can_follow``; at most ``max_arm_checks`` yaws are tried this
+        way). Angles grow in 1 deg steps, both senses per angle (``prefer`` first, the side
+        where the hand already is).
+
+        Args:
+            puck: Puck centre (2,) [m].
+            rel_tcp: TCP (2,) [m] relative to the contact keypoint, tool turned radially.
+            land: Contact landing point (2,) [m] relative to the puck, radial frame.
+            slide: Slide (2,) [m] after landing, radial frame.
+            prefer: +1 or -1, the sense tried first.
+            arm_can_follow: ``f(points, yaw) -> bool``: whether the arm can take the TCP through
+                the horizontal positions (m, 2) [m] (landing point first, then the pull) with
+                the hand turned by ``yaw`` [rad].
+
+        Returns:
+            The yaw [rad], the pull length [m] after the slide, and the TCP radius margin [m]
+            (negative: no yaw fits, and the straight radial pull, yaw 0, is returned).
+        """
+        cfg = self.config
+        best = (0.0, 0.0, -np.inf)  # yaw 0, filled in on the first pass
+        target_distance = self.env.layout.puck_radius + cfg.behind_margin  # [m] contact past puck
+        checks = 0
+        radial = puck / np.linalg.norm(puck)
+        s = np.linspace(0.0, 1.0, 21)[:, None]
+        for deg in range(0, int(cfg.max_pull_yaw) + 1):
+            for sense in ((prefer, -prefer) if deg else (1.0,)):
+                yaw = sense * np.radians(deg)
+                rot = _rot_z(yaw)[:2, :2]
+                d = rot @ radial
+                start = puck + rot @ (land + slide)  # contact when the pull starts
+                # Contact past its target when the pull starts: travelled before the hook bites.
+                idle = float(np.dot(land + slide, radial)) - target_distance
+                along = float(np.dot(puck, d))
+                disc = along ** 2 - float(puck @ puck) + cfg.pull_to_radius ** 2
+                travel = along - np.sqrt(disc) if disc >= 0.0 else along  # puck's own travel
+                length = max(0.0, travel + idle)
+                puck_end = float(np.linalg.norm(puck - travel * d))
+                hand = rot @ rel_tcp
+                points = np.vstack([puck + rot @ land + hand, start + hand - s * d * length])
+                radii = np.linalg.norm(points, axis=1)
+                margin = min(float(radii.min() - cfg.hand_min_radius),
+                             float(cfg.hand_max_radius - radii.max()),
+                             cfg.pull_to_radius + 0.02 - puck_end)
+                if margin >= 0.0 and checks < cfg.max_arm_checks:
+                    checks += 1
+                    if arm_can_follow(points[[0, 1, -1]], yaw):
+                        return yaw, length, margin
+                if deg == 0:
+                    best = (yaw, length, margin)
+        return best
+
     def _place_and_pull(self, m: dict[str, Any]) -> bool:
         env, cfg = self.env, self.config
         tcp_pos, tcp_rot = env.tcp_pose()
@@ -279,45 +440,79 @@ class PullSkill(PandaSkill):
         contact = kps["contact"]
         pts = self._tool_points_world()
         puck, _ = env.puck_pose()
+        r_puck = env.layout.puck_radius
         radial = np.array([puck[0], puck[1], 0.0]) / np.hypot(puck[0], puck[1])
         side = np.array([-radial[1], radial[0], 0.0])
-        # Point the handle (its axis at the grasp, oriented towards the contact) at the puck.
+        # First turn the handle (its axis at the grasp, towards the contact) radially at the puck.
         _, tool_rot = env.tool_pose()
         along = (tool_rot @ self.axis_local)[:2]
         if np.linalg.norm(along) < 1e-6:  # a handle held upright: fall back on grasp->contact
             along = (contact - kps["grasp"])[:2]
-        turn = _rot_z(np.arctan2(radial[1], radial[0]) - np.arctan2(along[1], along[0]))
+        turn0 = _rot_z(np.arctan2(radial[1], radial[0]) - np.arctan2(along[1], along[0]))
         # Hand + tool as one rigid group, expressed relative to the contact keypoint, turned.
-        rel_pts = (pts - contact) @ turn.T
-        rel_tcp = turn @ (tcp_pos - contact)
+        rel_pts0 = (pts - contact) @ turn0.T
+        rel_tcp0 = turn0 @ (tcp_pos - contact)
+        basis = np.vstack([radial[:2], side[:2]])  # world xy -> (along the handle, left of it)
+        land_ds, slide_ds = self._plan_placement(rel_pts0[:, :2] @ basis.T, r_puck)
+        target0 = np.array([r_puck + cfg.behind_margin, 0.0])  # contact past the puck centre
+        land0 = basis.T @ (target0 + land_ds)  # contact landing point - puck, radial frame
+        slide0 = basis.T @ slide_ds
+        # Then turn the pulling line (and the tool with it) just enough to keep the hand in reach.
+        prefer = 1.0 if np.dot(tcp_pos[:2], side[:2]) <= 0.0 else -1.0  # hand stays on its side
+        z = cfg.table_clearance - rel_pts0[:, 2].min()  # contact height while pulling [m]
+        tcp_z = z + rel_tcp0[2]
+
+        def arm_can_follow(points: np.ndarray, yaw: float) -> bool:
+            rot = _rot_z(yaw) @ turn0 @ tcp_rot
+            path = [np.append(points[0], tcp_z + cfg.carry_height)]
+            for a, b in zip(points[:-1], points[1:], strict=True):
+                n = max(1, int(np.ceil(np.linalg.norm(b - a) / 0.05)))
+                path += [np.append(a + (b - a) * (i / n), tcp_z) for i in range(1, n + 1)]
+            q = env.ik_qpos()
+            for point in path:
+                result = self.ik.solve(q, point, rot, max_iterations=30)
+                if not result.converged:
+                    return False
+                q = result.q
+            return True
+
+        yaw, pull, margin = self._choose_pull_yaw(puck[:2], rel_tcp0[:2], land0, slide0, prefer,
+                                                  arm_can_follow)
+        rot = _rot_z(yaw)
+        turn = rot @ turn0
+        rel_tcp = rot @ rel_tcp0
         hand_rot = turn @ tcp_rot
-        r_puck = env.layout.puck_radius
-        target = puck[:2] + radial[:2] * (r_puck + cfg.behind_margin)
-        target = np.array([target[0], target[1], cfg.table_clearance - rel_pts[:, 2].min()])
-
-        def clears(offset: float) -> bool:
-            foot = rel_pts[:, :2] + target[:2] + offset * side[:2]
-            gap = np.linalg.norm(foot - puck[:2], axis=1).min()
-            return bool(gap > r_puck + cfg.side_clearance)
-
-        offset = 0.0
-        for step in np.arange(0.0, cfg.max_side_offset + 1e-9, 0.01):
-            hits = [s for s in (step, -step) if clears(s)]
-            if hits:
-                offset = float(hits[0])
-                break
-        m["side_offset"] = offset  # [m] sideways offset of the lowering point
+        d = rot @ radial  # handle direction; the pull runs along -d
+        m["side_offset"] = float(land_ds[1])  # [m] sideways offset of the lowering point
+        m["beyond_offset"] = float(land_ds[0])  # [m] offset of the lowering point past the target
+        m["pull_yaw"] = float(np.degrees(yaw))  # [deg] pulling line from the radial
+        m["reach_margin"] = float(margin)  # [m] planned TCP radius margin (< 0: out of reach)
+        beside = np.array([*(puck[:2] + (rot @ np.append(land0, 0.0))[:2]), z])
+        target = beside + rot @ np.append(slide0, 0.0)
+        over = beside + [0.0, 0.0, cfg.carry_height]
 
         def tcp_for(contact_pos: np.ndarray) -> np.ndarray:
             return contact_pos + rel_tcp
 
-        beside = target + offset * side
-        over = beside + [0.0, 0.0, cfg.carry_height]
         lift_over = np.array([tcp_pos[0], tcp_pos[1], max(tcp_pos[2], tcp_for(over)[2])])
         if not self._move(lift_over, tcp_rot, cfg.speed, settle=0.0):
             return False
-        if not self._move(tcp_for(over), hand_rot, cfg.speed, settle=0.0):
+        lever = float(np.linalg.norm(pts - tcp_pos, axis=1).max())  # [m] TCP to the far end
+        if not self._move(tcp_for(over), hand_rot, cfg.speed, settle=0.0, lever=lever):
             return False
+        # A long tool can turn a little in the pinch while it is swung round; measure it again
+        # above the landing point and correct the hand pose (closed loop, as with a camera).
+        for _ in range(cfg.corrections):
+            tcp_pos, tcp_rot = env.tcp_pose()
+            contact = env.tool_keypoints_world()["contact"]
+            along = (env.tool_pose()[1] @ self.axis_local)[:2]
+            if np.linalg.norm(along) < 1e-6:
+                break
+            fix = _rot_z(np.arctan2(d[1], d[0]) - np.arctan2(along[1], along[0]))
+            rel_tcp = fix @ (tcp_pos - contact)
+            hand_rot = fix @ tcp_rot
+            if not self._move(tcp_for(over), hand_rot, cfg.slow_speed, settle=0.1):
+                return False
         if not self._move(tcp_for(beside), hand_rot, cfg.slow_speed, tolerance=0.003):
             return False
         # Slide in behind the puck only if the arm really got the tool down beside it; a tool
@@ -325,17 +520,16 @@ class PullSkill(PandaSkill):
         reached = float(np.linalg.norm(env.tcp_pose()[0] - tcp_for(beside)))
         m["placement_error"] = reached  # [m] TCP distance from the planned lowering pose
         m["placement_reached"] = bool(reached <= cfg.placement_tolerance)
-        if offset != 0.0 and m["placement_reached"]:
+        if np.any(slide0 != 0.0) and m["placement_reached"]:
             if not self._move(tcp_for(target), hand_rot, cfg.slow_speed, tolerance=0.003):
                 return False
         placed = env.tool_keypoints_world()["contact"]
         puck_now, _ = env.puck_pose()
         m["contact_reach"] = float(np.hypot(placed[0], placed[1]))  # [m] from the robot axis
-        m["contact_beyond_puck"] = float(np.dot(placed[:2] - puck_now[:2], radial[:2]))  # [m]
-        # Pull straight back from wherever the tool got to (an arm that could not reach the
+        m["contact_beyond_puck"] = float(np.dot(placed[:2] - puck_now[:2], d[:2]))  # [m]
+        # Pull along the handle from wherever the tool got to (an arm that could not reach the
         # planned pose does not swoop down onto the puck on the way back).
-        pull = max(0.0, float(np.hypot(puck[0], puck[1])) - cfg.pull_to_radius)
         tcp_now, _ = env.tcp_pose()
-        if not self._move(tcp_now - radial * pull, hand_rot, cfg.slow_speed, settle=0.3):
+        if not self._move(tcp_now - d * pull, hand_rot, cfg.slow_speed, settle=0.3):
             return False
         return True

@@ -2,7 +2,8 @@
 
 The paper's five steps, driven through the arm's position actuators with mink IK:
 
-1. grasp the tool at its ``grasp`` keypoint (top-down, fingers closing across the handle);
+1. grasp the tool at its ``grasp`` keypoint (top-down, fingers closing across the handle, or
+   across the wall or rim, found from the tool's own surface near the keypoint);
 2. carry it over the bowl;
 3. rotate it so that its ``contact`` keypoint points down into the bowl;
 4. dip it until the tool touches candy, then on into the pile (never closer to the bowl than
@@ -30,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from toolanalogy_envs.skills.base import PandaSkill, _slerp_rot, top_down_rotation
+from toolanalogy_envs.skills.pull import handle_axis, tool_surface_points
 
 __all__ = ["ScoopSkill", "ScoopSkillConfig"]
 
@@ -43,6 +45,15 @@ class ScoopSkillConfig:
     # 1. grasp
     pregrasp_height: float = 0.10  # TCP height above the grasp keypoint before descending
     grasp_offset: float = 0.003  # TCP height above the grasp keypoint when closing
+    handle_radius: float = 0.05  # least radius of the surface patch giving the local handle
+    # (or wall / rim) axis at the grasp keypoint; the fingers close across that axis
+    max_axis_tilt: float = np.deg2rad(60.0)  # a local axis steeper than this gives no
+    # horizontal closing direction (an upright handle): close across grasp->contact instead
+    finger_depth: float = 0.02  # how far below the grasp keypoint the finger pads reach,
+    # for measuring what the fingers would straddle along a closing direction
+    slab_half_width: float = 0.005  # half width of the finger pads' sweep across that direction
+    surface_gap: float = 0.01  # a gap wider than this between surface samples along the
+    # closing direction separates two pieces of the tool (a cup's near and far wall)
     approach_time: float = 0.9  # home -> above the grasp keypoint
     descend_time: float = 0.5  # down to the grasp keypoint
     close_time: float = 0.4  # finger closing ramp (8 cm in 0.4 s, the real hand's speed)
@@ -108,6 +119,7 @@ class ScoopSkill(PandaSkill):
         self._q_cmd: np.ndarray = env.arm_qpos()  # current arm joint targets (7,) [rad]
         self._q_plan: np.ndarray = env.ik_qpos()  # IK warm start (9,)
         self._tool_in_tcp: tuple[np.ndarray, np.ndarray] | None = None  # measured grasp
+        self._grasp_at_lift: tuple[np.ndarray, np.ndarray] | None = None  # slip reference
         self._points: np.ndarray | None = None
         self._dip_pivot = np.zeros(3)
         self._last_s = 0.0
@@ -198,11 +210,21 @@ class ScoopSkill(PandaSkill):
 
     def _grasp_slip(self) -> float:
         """Angle [rad] the tool has turned in the hand since the grasp was measured."""
-        if self._tool_in_tcp is None:
+        if self._grasp_at_lift is None:
             return 0.0
         _, tcp_rot = self.env.tcp_pose()
         _, tool_rot = self.env.tool_pose()
-        return _rotation_between(self._tool_in_tcp[0], tcp_rot.T @ tool_rot)
+        return _rotation_between(self._grasp_at_lift[0], tcp_rot.T @ tool_rot)
+
+    def _measure_grasp(self) -> None:
+        """Measure where the tool sits in the hand now (its pose in the TCP frame) and plan
+        the following motions through it. A tool that has turned a little in the fingers
+        (its weight while tipping) would otherwise be planned several millimetres off at
+        its far end and driven into the bowl."""
+        tcp_pos, tcp_rot = self.env.tcp_pose()
+        tool_pos, tool_rot = self.env.tool_pose()
+        self._tool_in_tcp = (tcp_rot.T @ tool_rot, tcp_rot.T @ (tool_pos - tcp_pos))
+        self._points = None  # the fingertips' place in the tool frame moved with it
 
     def _monitor(self) -> None:
         """Per-waypoint bookkeeping: the most candies on the tool, and when the grasp was lost."""
@@ -226,8 +248,10 @@ class ScoopSkill(PandaSkill):
         """Run the five steps and hold still; return metrics.
 
         Returns:
-            Metrics: ``phase_reached`` (last completed step), ``grasped``,
-            ``grip_width_closed`` [m], ``tool_lift`` [m] (rise of the tool's centre of mass),
+            Metrics: ``phase_reached`` (last completed step), ``grasp_closing_angle``
+            [rad] (how far the closing direction, chosen from the local surface, turned from
+            across grasp->contact), ``grasped``, ``grip_width_closed`` [m], ``tool_lift``
+            [m] (rise of the tool's centre of mass),
             ``touched_candy``, ``touch_depth`` [m],
             ``max_candies_on_tool``, ``grasp_lost_in`` (the step in which the fingers first
             lost the tool, "" if never), ``grasp_slip_angle`` [rad] (how far the tool turned in
@@ -238,6 +262,7 @@ class ScoopSkill(PandaSkill):
         self._q_cmd = env.arm_qpos()
         self._q_plan = env.ik_qpos()
         self._tool_in_tcp = None
+        self._grasp_at_lift = None
         self._points = None
         metrics: dict[str, Any] = {"phase_reached": "start", "max_candies_on_tool": 0}
         self.metrics = metrics
@@ -266,8 +291,8 @@ class ScoopSkill(PandaSkill):
         com_start = float(env.data.xipos[env._tool_body][2])
         kps = env.tool_keypoints_world()
         grasp = kps["grasp"]
-        axis = kps["contact"] - grasp
-        closing = np.cross([0.0, 0.0, 1.0], axis)
+        closing = self._closing_direction()
+        metrics["grasp_closing_angle"] = self._closing_angle(closing)  # [rad]
         rot = self._choose_grasp_rotation(grasp + [0.0, 0.0, cfg.grasp_offset], closing)
         env.set_gripper(1.0)
         if not self._line(grasp + [0.0, 0.0, cfg.pregrasp_height], rot, cfg.approach_time):
@@ -288,18 +313,94 @@ class ScoopSkill(PandaSkill):
         metrics["tool_lift"] = float(env.data.xipos[env._tool_body][2] - com_start)  # [m]
         metrics["held_after_lift"] = bool(env._grasped())
         # The grasp as it turned out: the tool pose in the TCP frame.
-        tcp_pos, tcp_rot = env.tcp_pose()
-        tool_pos, tool_rot = env.tool_pose()
-        self._tool_in_tcp = (tcp_rot.T @ tool_rot, tcp_rot.T @ (tool_pos - tcp_pos))
+        self._measure_grasp()
+        self._grasp_at_lift = self._tool_in_tcp
         return True
+
+    def _closing_direction(self) -> np.ndarray:
+        """World direction (3,) along which the fingers close: across the local axis of the
+        tool's surface at the grasp keypoint (a handle's length, a rim's or wall's run).
+
+        Closing across grasp->contact only straddles the tool where the handle points at the
+        working end; at a keypoint on a rim or a thin wall (a cup, a bowl, a shoe's heel) that
+        direction runs along the wall, and the fingers slide along it or close on nothing.
+        The local axis comes from the same surface analysis the pull skill uses
+        (:func:`~toolanalogy_envs.skills.pull.handle_axis`). Its neighbourhood can be smaller
+        than a wide handle, whose principal axis then runs across the handle; so of the two
+        candidates (across the local axis, across grasp->contact) the hand takes the one
+        along which the piece of tool between the fingers is narrower. Where the local axis
+        is nearly upright it says nothing about a top-down closing direction, and
+        grasp->contact is used.
+        """
+        env, cfg = self.env, self.config
+        tool = env.tool
+        points = tool_surface_points(tool)
+        axis_local = handle_axis(points, tool.keypoints["grasp"], cfg.handle_radius)
+        tool_pos, tool_rot = env.tool_pose()
+        kps = env.tool_keypoints_world()
+        along = np.cross([0.0, 0.0, 1.0], kps["contact"] - kps["grasp"])
+        axis = tool_rot @ axis_local
+        if np.linalg.norm(axis[:2]) < np.cos(cfg.max_axis_tilt):
+            return along
+        across = np.cross([0.0, 0.0, 1.0], axis)
+        world = points @ tool_rot.T + tool_pos
+        if self._straddled_width(world, kps["grasp"], along) < self._straddled_width(
+                world, kps["grasp"], across):
+            return along
+        return across
+
+    def _straddled_width(self, points: np.ndarray, grasp: np.ndarray,
+                         closing: np.ndarray) -> float:
+        """Width [m] of the piece of tool the fingers would close on along ``closing``.
+
+        Args:
+            points: Tool surface samples (n, 3) [m], world frame.
+            grasp: Grasp keypoint (3,) [m], world frame.
+            closing: Horizontal closing direction (3,).
+
+        Returns:
+            The extent along ``closing`` of the contiguous run of surface samples through the
+            grasp point, within the finger pads' sweep (``slab_half_width`` across,
+            ``finger_depth`` below the keypoint); infinite if no sample lies there.
+        """
+        cfg = self.config
+        d = np.array([closing[0], closing[1], 0.0])
+        d /= max(float(np.linalg.norm(d)), 1e-12)
+        side = np.array([-d[1], d[0], 0.0])
+        rel = points - grasp
+        keep = ((np.abs(rel @ side) <= cfg.slab_half_width)
+                & (rel[:, 2] >= -cfg.finger_depth) & (rel[:, 2] <= cfg.slab_half_width))
+        t = np.sort(rel[keep] @ d)
+        if len(t) == 0:
+            return np.inf
+        i = int(np.argmin(np.abs(t)))
+        lo = hi = i
+        while lo > 0 and t[lo] - t[lo - 1] <= cfg.surface_gap:
+            lo -= 1
+        while hi < len(t) - 1 and t[hi + 1] - t[hi] <= cfg.surface_gap:
+            hi += 1
+        return float(t[hi] - t[lo])
+
+    def _closing_angle(self, closing: np.ndarray) -> float:
+        """Angle [rad] in [0, pi/2] between ``closing`` and the old choice, the horizontal
+        perpendicular of grasp->contact (0: the fingers close across grasp->contact)."""
+        kps = self.env.tool_keypoints_world()
+        old = np.cross([0.0, 0.0, 1.0], kps["contact"] - kps["grasp"])[:2]
+        new = np.asarray(closing, dtype=float)[:2]
+        denom = float(np.linalg.norm(old) * np.linalg.norm(new))
+        if denom < 1e-12:
+            return 0.0
+        return float(np.arccos(np.clip(abs(old @ new) / denom, 0.0, 1.0)))
 
     def _choose_grasp_rotation(self, tcp_pos: np.ndarray, closing: np.ndarray) -> np.ndarray:
         """Pick which of the two top-down grasps (fingers closing along +-``closing``) lets
         the arm reach the tipped and the scooping poses best.
 
-        The two grasps differ by a half turn of the hand. After the tool is turned onto the
-        heading and tipped down, one of them usually leaves the wrist near a joint limit;
-        both are checked with IK on the predicted grasp, from the current configuration.
+        The two grasps differ by a half turn of the hand. Either the grasp itself (a hand
+        turned far about the vertical puts joint 6 or 7 at its limit) or, after the tool is
+        turned onto the heading and tipped down, the later poses may leave the wrist near a
+        joint limit; both are checked with IK, from the current configuration: the pregrasp
+        and grasp poses, then the carry, tipped and scooping poses on the predicted grasp.
         """
         env, cfg = self.env, self.config
         tool_pos, tool_rot = env.tool_pose()
@@ -310,8 +411,15 @@ class ScoopSkill(PandaSkill):
             self._tool_in_tcp = (rot.T @ tool_rot, rot.T @ (tool_pos - tcp_pos))
             entry = self._entry()
             high = env.rim_height + cfg.carry_height
-            q = self._q_plan
             score = 0.0
+            q = self._q_plan
+            above = tcp_pos + [0.0, 0.0, cfg.pregrasp_height - cfg.grasp_offset]
+            for target in (above, tcp_pos):
+                result = self.ik.solve(q, target, rot, max_iterations=60)
+                margin = float(np.min(np.minimum(result.q[:7] - lo, hi - result.q[:7])))
+                score += 10.0 * result.position_error + max(0.0, 0.3 - margin)
+                q = result.q
+            q = self._q_plan
             for beta in (0.0, cfg.dip_angle, cfg.scoop_angle):
                 pivot = self._pivot_for_tip(np.array([entry[0], entry[1], high]), beta)
                 result = self.ik.solve(q, *self._tcp_for(pivot, beta), max_iterations=60)
@@ -420,6 +528,7 @@ class ScoopSkill(PandaSkill):
 
     def _dip(self, metrics: dict[str, Any]) -> bool:
         env, cfg = self.env, self.config
+        self._measure_grasp()
         beta = cfg.dip_angle
         pivot = self._pivot_for_tip(self._entry() + [0.0, 0.0, env.rim_height + cfg.carry_height],
                                     beta)
@@ -450,6 +559,7 @@ class ScoopSkill(PandaSkill):
         """Rotate back to horizontal while sweeping along the heading, skimming the bowl, then
         lift until the tool's lowest point is ``final_clearance`` above the rim."""
         env, cfg = self.env, self.config
+        self._measure_grasp()
         beta0 = cfg.dip_angle
         p0 = self._dip_pivot
         heading = self._heading()
