@@ -68,8 +68,12 @@ def _new_mesh_tool(seed: int):
     hook = trimesh.creation.box(extents=(0.025, blade, 0.025))
     hook.apply_translation((length - 0.0125, blade / 2, 0))
     mesh = trimesh.util.concatenate([shaft, hook])
-    return Tool.from_trimesh(mesh, mass=0.35, name=f"hook{seed}",
-                             keypoints={"grasp": (0.05, 0, 0), "contact": (length - 0.02, blade * 0.6, 0)})
+    return Tool.from_trimesh(
+        mesh,
+        mass=0.35,
+        name=f"hook{seed}",
+        keypoints={"grasp": (0.05, 0, 0), "contact": (length - 0.02, blade * 0.6, 0)},
+    )
 
 
 def _build_times(env_id: str, repeats: int) -> tuple[float, float]:
@@ -114,22 +118,31 @@ def _rollout_time(env_id: str, n: int) -> tuple[float, float]:
 def main(argv: list[str] | None = None) -> None:
     import toolanalogy_envs as te
 
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--envs", default=",".join(te.ALL_ENV_IDS), help="comma-separated env ids")
     parser.add_argument("--steps", type=int, default=300, help="control steps timed per env")
     parser.add_argument("--builds", type=int, default=10, help="warm builds timed per env")
     parser.add_argument("--rollouts", type=int, default=3, help="skill rollouts timed per env")
     args = parser.parse_args(argv)
-    print(f"{'env':14s} {'step [us]':>10s} {'raw [us]':>9s} {'overhead':>9s} {'build cold [ms]':>16s} "
-          f"{'build warm [ms]':>16s} {'rollout [s]':>12s} {'success':>8s}")
+    print(
+        f"{'env':14s} {'step [us]':>10s} {'raw [us]':>9s} {'overhead':>9s} "
+        f"{'build cold [ms]':>16s} "
+        f"{'build warm [ms]':>16s} {'rollout [s]':>12s} {'success':>8s}"
+    )
     for env_id in [e for e in args.envs.split(",") if e]:
         step, raw, ratio = _step_overhead(env_id, args.steps)
         cold, warm = _build_times(env_id, args.builds)
         roll, rate = _rollout_time(env_id, args.rollouts)
-        print(f"{env_id:14s} {step * 1e6:10.0f} {raw * 1e6:9.0f} {ratio:8.2f}x {cold * 1e3:16.1f} "
-              f"{warm * 1e3:16.1f} {roll:12.2f} {rate:8.0%}", flush=True)
-    print("targets: overhead <= 1.15x; warm build <= 15 ms; rollout <= 0.5 s (pull), <= 1 s (others)")
+        print(
+            f"{env_id:14s} {step * 1e6:10.0f} {raw * 1e6:9.0f} {ratio:8.2f}x {cold * 1e3:16.1f} "
+            f"{warm * 1e3:16.1f} {roll:12.2f} {rate:8.0%}",
+            flush=True,
+        )
+    print(
+        "targets: overhead <= 1.15x; warm build <= 15 ms; rollout <= 0.5 s (pull), <= 1 s (others)"
+    )
 
 
 if __name__ == "__main__":

@@ -72,7 +72,9 @@ def test_observations_are_finite_copies_and_reward_terms_add_up(env_id):
     obs, _ = env.reset(seed=0)
     rng = np.random.default_rng(0)
     for _ in range(5):
-        obs, reward, terminated, truncated, info = env.step(rng.uniform(-1, 1, env.action_space.shape))
+        obs, reward, terminated, truncated, info = env.step(
+            rng.uniform(-1, 1, env.action_space.shape)
+        )
         assert np.all(np.isfinite(obs))
         assert env.observation_space.contains(obs)
         assert reward == pytest.approx(sum(info["reward_terms"].values()))
@@ -154,7 +156,7 @@ def test_an_unstable_simulation_ends_the_episode_without_success(env_id):
     env = gym.make(env_id)
     env.reset(seed=0)
     u = env.unwrapped
-    u.data.qvel[u._tool_vadr:u._tool_vadr + 3] = 1e9  # a blow-up
+    u.data.qvel[u._tool_vadr : u._tool_vadr + 3] = 1e9  # a blow-up
     obs, _, terminated, _, info = env.step(np.zeros(env.action_space.shape))
     assert info["unstable"] is True and terminated is True and info["is_success"] is False
     assert np.all(np.isfinite(obs))
@@ -166,8 +168,9 @@ def test_an_unstable_simulation_ends_the_episode_without_success(env_id):
 def test_sb3_ppo_runs_512_steps(env_id):
     sb3 = pytest.importorskip("stable_baselines3", reason="needs the rl extra")
     env = gym.make(env_id)
-    model = sb3.PPO("MlpPolicy", env, n_steps=256, batch_size=64, n_epochs=1, seed=0, device="cpu",
-                    verbose=0)
+    model = sb3.PPO(
+        "MlpPolicy", env, n_steps=256, batch_size=64, n_epochs=1, seed=0, device="cpu", verbose=0
+    )
     model.learn(total_timesteps=512)
     assert model.num_timesteps >= 512
     env.close()

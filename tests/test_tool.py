@@ -28,8 +28,11 @@ def _hook_mesh() -> trimesh.Trimesh:
     shaft.apply_translation((0.25, 0, 0))
     blade = trimesh.creation.box(extents=(0.025, 0.15, 0.025))
     blade.apply_translation((0.4875, 0.0625, 0))
-    return trimesh.boolean.union([shaft, blade], engine="manifold") if trimesh.boolean.engines_available \
+    return (
+        trimesh.boolean.union([shaft, blade], engine="manifold")
+        if trimesh.boolean.engines_available
         else trimesh.util.concatenate([shaft, blade])
+    )
 
 
 @pytest.fixture()
@@ -96,14 +99,16 @@ def test_a_mesh_in_millimetres_asks_for_scale():
     mesh = _rod_mesh()
     mesh.apply_scale(1000.0)
     with pytest.raises(ToolError, match="scale=0.001"):
-        Tool.from_trimesh(mesh, mass=0.3, keypoints={k: np.asarray(v) * 1000
-                                                    for k, v in KEYPOINTS.items()})
+        Tool.from_trimesh(
+            mesh, mass=0.3, keypoints={k: np.asarray(v) * 1000 for k, v in KEYPOINTS.items()}
+        )
 
 
 def test_a_keypoint_far_off_the_mesh_is_refused():
     with pytest.raises(ToolError, match="keypoint 'contact'.*cm from the mesh"):
-        Tool.from_trimesh(_rod_mesh(), mass=0.3,
-                          keypoints={"grasp": (0.05, 0, 0), "contact": (0.45, 0.3, 0)})
+        Tool.from_trimesh(
+            _rod_mesh(), mass=0.3, keypoints={"grasp": (0.05, 0, 0), "contact": (0.45, 0.3, 0)}
+        )
 
 
 def test_missing_required_keypoints_are_named():
@@ -121,18 +126,22 @@ def test_a_non_watertight_mesh_decomposes_and_simulates(hull_cache):
     mesh = _hook_mesh()
     open_mesh = trimesh.Trimesh(mesh.vertices, mesh.faces[:-4], process=False)
     assert not open_mesh.is_watertight
-    tool = Tool.from_trimesh(open_mesh, mass=0.4, keypoints={"grasp": (0.05, 0, 0),
-                                                             "contact": (0.48, 0.1, 0)})
+    tool = Tool.from_trimesh(
+        open_mesh, mass=0.4, keypoints={"grasp": (0.05, 0, 0), "contact": (0.48, 0.1, 0)}
+    )
     shapes = tool.collision_shapes()
     assert len(shapes) >= 1
-    assert all(len(s.vertices) <= collision.DecompositionSettings().max_hull_vertices for s in shapes)
+    assert all(
+        len(s.vertices) <= collision.DecompositionSettings().max_hull_vertices for s in shapes
+    )
     com, inertia = tool.inertia()
     assert np.all(np.isfinite(inertia)) and np.all(np.linalg.eigvalsh(inertia) > 0)
 
 
 def test_concave_meshes_get_several_hulls_that_keep_the_concavity(hull_cache):
-    tool = Tool.from_trimesh(_hook_mesh(), mass=0.4, keypoints={"grasp": (0.05, 0, 0),
-                                                                "contact": (0.48, 0.1, 0)})
+    tool = Tool.from_trimesh(
+        _hook_mesh(), mass=0.4, keypoints={"grasp": (0.05, 0, 0), "contact": (0.48, 0.1, 0)}
+    )
     hulls = tool.collision_shapes()
     assert len(hulls) >= 2
     # The empty corner of the L must stay empty: no hull may contain it.
@@ -160,15 +169,22 @@ def test_the_hull_cache_is_reused_and_content_addressed(hull_cache, monkeypatch)
 
 
 def test_convex_meshes_skip_decomposition(hull_cache, monkeypatch):
-    monkeypatch.setattr(collision, "_run_coacd", lambda *a, **k: pytest.fail("CoACD on a convex mesh"))
+    monkeypatch.setattr(
+        collision, "_run_coacd", lambda *a, **k: pytest.fail("CoACD on a convex mesh")
+    )
     tool = Tool.from_trimesh(_rod_mesh(), mass=0.3, keypoints=KEYPOINTS)
     assert len(tool.collision_shapes()) == 1
 
 
 def test_inertia_scales_with_mass_and_matches_a_solid_rod():
-    tool = Tool.from_assembly(Assembly([Part("rod", Cylinder(0.01, 0.5))],
-                                       {"grasp": ("rod", (0.1, 0, 0)), "contact": ("rod", (1, 0, 0))}),
-                              mass=2.0, name="rod")
+    tool = Tool.from_assembly(
+        Assembly(
+            [Part("rod", Cylinder(0.01, 0.5))],
+            {"grasp": ("rod", (0.1, 0, 0)), "contact": ("rod", (1, 0, 0))},
+        ),
+        mass=2.0,
+        name="rod",
+    )
     com, inertia = tool.inertia()
     np.testing.assert_allclose(com, (0.25, 0, 0), atol=1e-6)
     # Solid cylinder about a transverse axis through its centre: m (3 r^2 + L^2) / 12.
@@ -181,7 +197,9 @@ def test_inertia_scales_with_mass_and_matches_a_solid_rod():
 def test_primitive_parts_collide_as_primitives_and_keypoints_follow_edits():
     shaft = Part("shaft", Cylinder(radius=0.0125, length=0.4))
     blade = Part("blade", Box((0.2, 0.05, 0.02)), parent="shaft", anchor=(1, 0, 0), rpy=(0, 0, 1.6))
-    asm = Assembly([shaft, blade], {"grasp": ("shaft", (0.1, 0, 0)), "contact": ("blade", (1, 0, 0))})
+    asm = Assembly(
+        [shaft, blade], {"grasp": ("shaft", (0.1, 0, 0)), "contact": ("blade", (1, 0, 0))}
+    )
     tool = Tool.from_assembly(asm, mass=0.33, name="stick")
     assert [s.kind for s in tool.collision_shapes()] == ["cylinder", "box"]
     longer = asm.replace_part("shaft", shape=Cylinder(radius=0.0125, length=0.6))
@@ -192,12 +210,17 @@ def test_primitive_parts_collide_as_primitives_and_keypoints_follow_edits():
 
 def test_bowl_shell_collision_keeps_the_bowl_open():
     head = BowlShell(length=0.07, width=0.05, depth=0.02)
-    tool = Tool.from_assembly(Assembly([Part("head", head)], {"grasp": ("head", (0, 0, 0)),
-                                                               "contact": ("head", (1, 0, 0))}),
-                              mass=0.05, name="head")
+    tool = Tool.from_assembly(
+        Assembly(
+            [Part("head", head)], {"grasp": ("head", (0, 0, 0)), "contact": ("head", (1, 0, 0))}
+        ),
+        mass=0.05,
+        name="head",
+    )
     inside = np.array([[0.035, 0.0, -0.01]])  # inside the bowl, above its floor
-    assert not any(trimesh.convex.convex_hull(s.vertices).contains(inside)[0]
-                   for s in tool.collision_shapes())
+    assert not any(
+        trimesh.convex.convex_hull(s.vertices).contains(inside)[0] for s in tool.collision_shapes()
+    )
 
 
 def test_tools_pickle_with_their_hash():

@@ -47,7 +47,7 @@ Vec3 = tuple[float, float, float]
 
 
 def rpy_to_matrix(rpy: Sequence[float]) -> np.ndarray:
-    """Rotation matrix (3, 3) from roll, pitch, yaw [rad], applied as R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    """Rotation matrix (3, 3) from roll, pitch, yaw [rad]: R = Rz(yaw) Ry(pitch) Rx(roll)."""
     r, p, y = (float(v) for v in rpy)
     cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
     rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
@@ -176,8 +176,11 @@ class Box(Shape):
         return {"lx": self.size[0], "ly": self.size[1], "lz": self.size[2]}
 
     def replace(self, **changes: float) -> Box:
-        size = [changes.pop("lx", self.size[0]), changes.pop("ly", self.size[1]),
-                changes.pop("lz", self.size[2])]
+        size = [
+            changes.pop("lx", self.size[0]),
+            changes.pop("ly", self.size[1]),
+            changes.pop("lz", self.size[2]),
+        ]
         if changes:
             raise ToolError(f"Box has no parameters {sorted(changes)}; valid: lx, ly, lz")
         return Box(tuple(float(s) for s in size))  # type: ignore[arg-type]
@@ -217,8 +220,14 @@ class Cylinder(Shape):
         return mesh
 
     def convex_pieces(self) -> list[CollisionShape]:
-        return [CollisionShape("cylinder", (self.radius, self.length / 2, 0.0),
-                               (self.length / 2, 0.0, 0.0), _X_TO_Z)]
+        return [
+            CollisionShape(
+                "cylinder",
+                (self.radius, self.length / 2, 0.0),
+                (self.length / 2, 0.0, 0.0),
+                _X_TO_Z,
+            )
+        ]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -242,16 +251,20 @@ class Capsule(Shape):
         return (self.length, self.radius, self.radius)
 
     def mesh(self) -> trimesh.Trimesh:
-        mesh = trimesh.creation.capsule(radius=self.radius, height=self.length - 2 * self.radius,
-                                        count=[16, 16])
+        mesh = trimesh.creation.capsule(
+            radius=self.radius, height=self.length - 2 * self.radius, count=[16, 16]
+        )
         mesh.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, (0, 1, 0)))
         mesh.apply_translation((self.length / 2, 0, 0))
         return mesh
 
     def convex_pieces(self) -> list[CollisionShape]:
         half = self.length / 2 - self.radius
-        return [CollisionShape("capsule", (self.radius, max(half, 1e-6), 0.0),
-                               (self.length / 2, 0.0, 0.0), _X_TO_Z)]
+        return [
+            CollisionShape(
+                "capsule", (self.radius, max(half, 1e-6), 0.0), (self.length / 2, 0.0, 0.0), _X_TO_Z
+            )
+        ]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -274,8 +287,11 @@ class Sphere(Shape):
         return mesh
 
     def convex_pieces(self) -> list[CollisionShape]:
-        return [CollisionShape("sphere", (self.radius, 0.0, 0.0), (self.radius, 0.0, 0.0),
-                               (1.0, 0.0, 0.0, 0.0))]
+        return [
+            CollisionShape(
+                "sphere", (self.radius, 0.0, 0.0), (self.radius, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0)
+            )
+        ]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -313,8 +329,12 @@ class BowlShell(Shape):
         return (self.length, self.width / 2, max(self.depth, self.thickness))
 
     def params(self) -> dict[str, float]:
-        return {"length": self.length, "width": self.width, "depth": self.depth,
-                "thickness": self.thickness}
+        return {
+            "length": self.length,
+            "width": self.width,
+            "depth": self.depth,
+            "thickness": self.thickness,
+        }
 
     def surface_z(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Inner-surface height [m] at local (x, y) [m]; clipped to the rim outside the ellipse."""
@@ -347,7 +367,12 @@ class BowlShell(Shape):
         for i in range(n):
             for j in range(n):
                 a, b, c, d = idx(i, j), idx(i + 1, j), idx(i + 1, j + 1), idx(i, j + 1)
-                faces += [[a, b, c], [a, c, d], [off + a, off + c, off + b], [off + a, off + d, off + c]]
+                faces += [
+                    [a, b, c],
+                    [a, c, d],
+                    [off + a, off + c, off + b],
+                    [off + a, off + d, off + c],
+                ]
         ring = [idx(i, 0) for i in range(n)] + [idx(n, j) for j in range(n)]
         ring += [idx(i, n) for i in range(n, 0, -1)] + [idx(0, j) for j in range(n, 0, -1)]
         for k in range(len(ring)):
@@ -369,8 +394,15 @@ class BowlShell(Shape):
                 # The slab's top is the cell's four surface corners; it is convex because each
                 # cell is planar-ish and the slab below it is extruded by the wall thickness.
                 bottom = top - np.array([0.0, 0.0, self.thickness])
-                pieces.append(CollisionShape("mesh", (0.0, 0.0, 0.0), (0.0, 0.0, 0.0),
-                                             (1.0, 0.0, 0.0, 0.0), np.vstack([top, bottom])))
+                pieces.append(
+                    CollisionShape(
+                        "mesh",
+                        (0.0, 0.0, 0.0),
+                        (0.0, 0.0, 0.0),
+                        (1.0, 0.0, 0.0, 0.0),
+                        np.vstack([top, bottom]),
+                    )
+                )
         return pieces
 
 
@@ -393,8 +425,13 @@ class MeshShape(Shape):
         lo, hi = self.trimesh_mesh.bounds
         a, b, c = (float(v) for v in anchor)
         mid = (lo + hi) / 2
-        return np.array([lo[0] + a * (hi[0] - lo[0]), mid[1] + b * (hi[1] - lo[1]) / 2,
-                         mid[2] + c * (hi[2] - lo[2]) / 2])
+        return np.array(
+            [
+                lo[0] + a * (hi[0] - lo[0]),
+                mid[1] + b * (hi[1] - lo[1]) / 2,
+                mid[2] + c * (hi[2] - lo[2]) / 2,
+            ]
+        )
 
     def params(self) -> dict[str, float]:
         return {}
@@ -478,8 +515,10 @@ class Assembly:
         """A new assembly with one part's fields (shape, anchor, rpy, offset) replaced."""
         if name not in self.parts:
             raise UnknownNameError("part", name, list(self.parts))
-        parts = [dataclasses.replace(p, **changes) if p.name == name else p  # type: ignore[arg-type]
-                 for p in self.parts.values()]
+        parts = [
+            dataclasses.replace(p, **changes) if p.name == name else p  # type: ignore[arg-type]
+            for p in self.parts.values()
+        ]
         return Assembly(parts, self.keypoints)
 
     def world_transforms(self) -> dict[str, np.ndarray]:
@@ -521,9 +560,16 @@ class Assembly:
                 rot = pose[:3, :3]
                 geom_rot = trimesh.transformations.quaternion_matrix(piece.quat)[:3, :3]
                 verts = None if piece.vertices is None else piece.vertices @ rot.T + pose[:3, 3]
-                shapes.append(CollisionShape(
-                    piece.kind, piece.size, tuple(rot @ np.asarray(piece.pos) + pose[:3, 3]),
-                    tuple(_matrix_to_quat(rot @ geom_rot)), verts, name))
+                shapes.append(
+                    CollisionShape(
+                        piece.kind,
+                        piece.size,
+                        tuple(rot @ np.asarray(piece.pos) + pose[:3, 3]),
+                        tuple(_matrix_to_quat(rot @ geom_rot)),
+                        verts,
+                        name,
+                    )
+                )
         return shapes
 
     def keypoints_in_tool_frame(self) -> dict[str, np.ndarray]:
@@ -537,6 +583,13 @@ class Assembly:
 
     def to_json(self) -> list[dict]:
         """The part tree as JSON-ready nodes ``{name, shape, params, parent, children}``."""
-        return [{"name": p.name, "shape": p.shape.kind, "params": p.shape.params(),
-                 "parent": p.parent, "children": self.children(p.name)}
-                for p in (self.parts[n] for n in self._order)]
+        return [
+            {
+                "name": p.name,
+                "shape": p.shape.kind,
+                "params": p.shape.params(),
+                "parent": p.parent,
+                "children": self.children(p.name),
+            }
+            for p in (self.parts[n] for n in self._order)
+        ]

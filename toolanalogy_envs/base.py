@@ -48,7 +48,9 @@ def resolve_tool(tool: Tool | str | None, default: str, mass: float | None = Non
     else:
         from toolanalogy_envs.errors import ToolError
 
-        raise ToolError(f"tool must be a Tool, a tool name or a file path, got {type(tool).__name__}")
+        raise ToolError(
+            f"tool must be a Tool, a tool name or a file path, got {type(tool).__name__}"
+        )
     return resolved if mass is None else resolved.with_mass(mass)
 
 
@@ -66,8 +68,10 @@ class ToolEnv(gym.Env, EzPickle):
     Per-robot bases add the action space (``_apply_action``) and proprioception.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array", "depth_array"],
-                                          "render_fps": 25}
+    metadata: ClassVar[dict[str, Any]] = {
+        "render_modes": ["rgb_array", "depth_array"],
+        "render_fps": 25,
+    }
     task_name: ClassVar[str] = ""
     source_tool: ClassVar[str] = ""
     robot: ClassVar[str] = ""
@@ -89,13 +93,25 @@ class ToolEnv(gym.Env, EzPickle):
         visual_meshes: bool | None = None,
         frame_skip: int | None = None,
     ) -> None:
-        EzPickle.__init__(self, tool, tool_mass, render_mode, obs_mode, width, height,
-                          pointcloud_size, visual_meshes, frame_skip)
+        EzPickle.__init__(
+            self,
+            tool,
+            tool_mass,
+            render_mode,
+            obs_mode,
+            width,
+            height,
+            pointcloud_size,
+            visual_meshes,
+            frame_skip,
+        )
         from toolanalogy_envs.errors import ToolError
 
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ToolError(f"render_mode {render_mode!r} is not supported; use one of "
-                            f"{self.metadata['render_modes']} or None")
+            raise ToolError(
+                f"render_mode {render_mode!r} is not supported; use one of "
+                f"{self.metadata['render_modes']} or None"
+            )
         if obs_mode not in ("state", "pointcloud"):
             raise ToolError(f"obs_mode {obs_mode!r} is not supported; use 'state' or 'pointcloud'")
         self.tool = resolve_tool(tool, self.source_tool, tool_mass)
@@ -115,8 +131,13 @@ class ToolEnv(gym.Env, EzPickle):
         self._tool_qadr = self.model.jnt_qposadr[self.model.joint(TOOL_JOINT).id]
         self._tool_vadr = self.model.jnt_dofadr[self.model.joint(TOOL_JOINT).id]
         prefix = tool_geom_prefix()
-        self.tool_geom_ids = np.array([i for i in range(self.model.ngeom)
-                                       if (self.model.geom(i).name or "").startswith(prefix)])
+        self.tool_geom_ids = np.array(
+            [
+                i
+                for i in range(self.model.ngeom)
+                if (self.model.geom(i).name or "").startswith(prefix)
+            ]
+        )
         self.is_tool_geom = np.zeros(self.model.ngeom, dtype=bool)  # lookup table by geom id
         self.is_tool_geom[self.tool_geom_ids] = True
         self._kp_names = tuple(self.tool.keypoints)
@@ -157,14 +178,20 @@ class ToolEnv(gym.Env, EzPickle):
         its lowest point on the surface at height ``surface_z`` [m], at rest."""
         q = self.data.qpos
         half = 0.5 * yaw
-        q[self._tool_qadr:self._tool_qadr + 3] = (xy[0], xy[1], surface_z + self.tool.rest_height())
-        q[self._tool_qadr + 3:self._tool_qadr + 7] = (np.cos(half), 0.0, 0.0, np.sin(half))
-        self.data.qvel[self._tool_vadr:self._tool_vadr + 6] = 0.0
+        q[self._tool_qadr : self._tool_qadr + 3] = (
+            xy[0],
+            xy[1],
+            surface_z + self.tool.rest_height(),
+        )
+        q[self._tool_qadr + 3 : self._tool_qadr + 7] = (np.cos(half), 0.0, 0.0, np.sin(half))
+        self.data.qvel[self._tool_vadr : self._tool_vadr + 6] = 0.0
 
     def tool_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """Tool frame position (3,) [m] and rotation matrix (3, 3) in the world."""
-        return (self.data.xpos[self._tool_body].copy(),
-                self.data.xmat[self._tool_body].reshape(3, 3).copy())
+        return (
+            self.data.xpos[self._tool_body].copy(),
+            self.data.xmat[self._tool_body].reshape(3, 3).copy(),
+        )
 
     def tool_keypoints_world(self) -> dict[str, np.ndarray]:
         """Every tool keypoint (3,) [m] in the world frame."""
@@ -212,8 +239,9 @@ class ToolEnv(gym.Env, EzPickle):
         if action.shape != self.action_space.shape:
             from toolanalogy_envs.errors import ToolAnalogyError
 
-            raise ToolAnalogyError(f"action has shape {action.shape}, expected "
-                                   f"{self.action_space.shape}")
+            raise ToolAnalogyError(
+                f"action has shape {action.shape}, expected {self.action_space.shape}"
+            )
         if not self._unstable:
             self._apply_action(np.clip(action, -1.0, 1.0))
             self.physics_step(self.frame_skip)
@@ -288,8 +316,9 @@ class ToolEnv(gym.Env, EzPickle):
     def _state_obs(self) -> np.ndarray:
         kps = self._keypoints_world_array()[self._obs_kp].ravel()
         body = self._tool_body
-        obs = np.concatenate([self._robot_obs(), self.data.xpos[body], self.data.xquat[body], kps,
-                              self._task_obs()])
+        obs = np.concatenate(
+            [self._robot_obs(), self.data.xpos[body], self.data.xquat[body], kps, self._task_obs()]
+        )
         if not np.isfinite(obs).all():  # only after a blow-up; keep observations finite
             obs = np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0)
         return obs
@@ -324,9 +353,10 @@ class ToolEnv(gym.Env, EzPickle):
             return None
         return self.render_camera_image(self.render_camera, depth=self.render_mode == "depth_array")
 
-    def render_camera_image(self, camera: str | int, *, depth: bool = False,
-                            segmentation: bool = False) -> np.ndarray:
-        """Render one camera: rgb (h, w, 3) uint8, depth (h, w) [m] or segmentation (h, w) geom ids."""
+    def render_camera_image(
+        self, camera: str | int, *, depth: bool = False, segmentation: bool = False
+    ) -> np.ndarray:
+        """Render a camera: rgb (h, w, 3) uint8, depth (h, w) [m] or segmentation (h, w) ids."""
         renderer = self._get_renderer()
         if depth:
             renderer.enable_depth_rendering()
@@ -344,8 +374,9 @@ class ToolEnv(gym.Env, EzPickle):
             return ids
         return image.copy()
 
-    def pointcloud(self, n: int | None = None, *, camera: str | None = None,
-                   tool_only: bool = False) -> np.ndarray:
+    def pointcloud(
+        self, n: int | None = None, *, camera: str | None = None, tool_only: bool = False
+    ) -> np.ndarray:
         """World-frame points (n, 3) [m] back-projected from a depth render of a fixed camera.
 
         Args:

@@ -8,7 +8,9 @@ import numpy as np
 __all__ = ["camera_intrinsics", "depth_to_points"]
 
 
-def camera_intrinsics(model: mujoco.MjModel, camera: str | int, width: int, height: int) -> np.ndarray:
+def camera_intrinsics(
+    model: mujoco.MjModel, camera: str | int, width: int, height: int
+) -> np.ndarray:
     """The (3, 3) pinhole matrix K [pixels] of a MuJoCo camera rendered at width x height."""
     cam = model.camera(camera)
     fovy = np.deg2rad(float(cam.fovy[0]))
@@ -16,8 +18,13 @@ def camera_intrinsics(model: mujoco.MjModel, camera: str | int, width: int, heig
     return np.array([[f, 0.0, (width - 1) / 2], [0.0, f, (height - 1) / 2], [0.0, 0.0, 1.0]])
 
 
-def depth_to_points(depth: np.ndarray, model: mujoco.MjModel, data: mujoco.MjData,
-                    camera: str | int, mask: np.ndarray | None = None) -> np.ndarray:
+def depth_to_points(
+    depth: np.ndarray,
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    camera: str | int,
+    mask: np.ndarray | None = None,
+) -> np.ndarray:
     """Back-project a depth map to world coordinates.
 
     Args:

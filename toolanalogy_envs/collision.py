@@ -118,7 +118,9 @@ def _run_coacd(mesh: trimesh.Trimesh, settings: DecompositionSettings) -> list[n
     coacd.set_log_level("error")
     preprocess = "auto" if mesh.is_watertight else "on"
     parts = coacd.run_coacd(
-        coacd.Mesh(np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int32)),
+        coacd.Mesh(
+            np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int32)
+        ),
         threshold=settings.threshold,
         max_convex_hull=settings.max_hulls,
         preprocess_mode=preprocess,
@@ -131,7 +133,9 @@ def _run_coacd(mesh: trimesh.Trimesh, settings: DecompositionSettings) -> list[n
         if len(verts) >= 4 and np.ptp(verts, axis=0).min() > 1e-6:
             hulls.append(_decimate(verts, settings.max_hull_vertices))
     if not hulls:
-        raise ToolError("convex decomposition produced no usable hull; check that the mesh has volume")
+        raise ToolError(
+            "convex decomposition produced no usable hull; check that the mesh has volume"
+        )
     return hulls
 
 

@@ -2,7 +2,8 @@
 
 The Panda comes from MuJoCo Menagerie unchanged in its physics: position actuators with
 force limits of 87 N m (joints 1-4) and 12 N m (joints 5-7), a tendon-driven gripper with a
-100 N force limit and an opening of 0-8 cm. We stiffen the gripper servo (keeping its force limit) and add
+100 N force limit and an opening of 0-8 cm. We stiffen the gripper servo (keeping its force
+limit) and add
 gravity compensation of the arm's own links through the actuators (see the functions below).
 The robot's base (link0) stands on the table top,
 which is the plane z = 0, and faces +x.
@@ -75,8 +76,13 @@ def _compensate_gravity(spec: mujoco.MjSpec) -> None:
 
 def _add_tcp_site(spec: mujoco.MjSpec) -> None:
     hand = spec.body("hand")
-    hand.add_site(name="tcp", pos=[0.0, 0.0, TCP_OFFSET], size=[0.005, 0.005, 0.005],
-                  rgba=[1, 0, 0, 0.5], group=4)
+    hand.add_site(
+        name="tcp",
+        pos=[0.0, 0.0, TCP_OFFSET],
+        size=[0.005, 0.005, 0.005],
+        rgba=[1, 0, 0, 0.5],
+        group=4,
+    )
 
 
 def _as_slice(ids: np.ndarray) -> slice | np.ndarray:
@@ -96,8 +102,9 @@ def _ik_model() -> mujoco.MjModel:
 def panda_ik() -> MinkIK:
     """A mink IK solver for the Panda's TCP site on a robot-only model (9 qpos: arm + fingers)."""
     posture = np.concatenate([PANDA_HOME, [0.04, 0.04]])
-    return MinkIK(_ik_model(), "tcp", "site", posture=posture, orientation_cost=0.5,
-                  posture_cost=1e-2)
+    return MinkIK(
+        _ik_model(), "tcp", "site", posture=posture, orientation_cost=0.5, posture_cost=1e-2
+    )
 
 
 class PandaToolEnv(ToolEnv):
@@ -113,7 +120,8 @@ class PandaToolEnv(ToolEnv):
     6     gripper: -1 closes fully, +1 opens to 8 cm   absolute command
     ====  ===========================================  =================
 
-    Gripper commands are rate-limited to a full stroke in 0.4 s, like a real hand. The TCP target is integrated from the deltas and tracked through one damped-least-squares
+    Gripper commands are rate-limited to a full stroke in 0.4 s, like a real hand. The TCP
+    target is integrated from the deltas and tracked through one damped-least-squares
     IK step per control step; the joint position actuators then follow it under their force
     limits.
 
@@ -138,20 +146,30 @@ class PandaToolEnv(ToolEnv):
             for geom in spec.body(name).geoms:
                 geom.solref = [0.01, 1.0]
         table = spec.worldbody.add_body(name="table", pos=list(self.table_center))
-        table.add_geom(name="table_top", type=mujoco.mjtGeom.mjGEOM_BOX,
-                       size=list(self.table_half), rgba=[0.62, 0.5, 0.38, 1.0],
-                       friction=[0.6, 0.005, 0.0001])
-        spec.worldbody.add_light(name="key", pos=[0.5, -0.5, 2.0], dir=[0, 0.3, -1],
-                                 diffuse=[0.7, 0.7, 0.7])
-        spec.worldbody.add_camera(name="overview", pos=[1.9, -1.2, 1.3],
-                                  xyaxes=[0.55, 0.835, 0.0, -0.37, 0.24, 0.9], fovy=45)
+        table.add_geom(
+            name="table_top",
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=list(self.table_half),
+            rgba=[0.62, 0.5, 0.38, 1.0],
+            friction=[0.6, 0.005, 0.0001],
+        )
+        spec.worldbody.add_light(
+            name="key", pos=[0.5, -0.5, 2.0], dir=[0, 0.3, -1], diffuse=[0.7, 0.7, 0.7]
+        )
+        spec.worldbody.add_camera(
+            name="overview",
+            pos=[1.9, -1.2, 1.3],
+            xyaxes=[0.55, 0.835, 0.0, -0.37, 0.24, 0.9],
+            fovy=45,
+        )
 
     def _cache_ids(self) -> None:
         m = self.model
         self._arm_qadr = np.array([m.jnt_qposadr[m.joint(f"joint{i}").id] for i in range(1, 8)])
         self._arm_vadr = np.array([m.jnt_dofadr[m.joint(f"joint{i}").id] for i in range(1, 8)])
-        self._finger_qadr = np.array([m.jnt_qposadr[m.joint(f"finger_joint{i}").id]
-                                      for i in (1, 2)])
+        self._finger_qadr = np.array(
+            [m.jnt_qposadr[m.joint(f"finger_joint{i}").id] for i in (1, 2)]
+        )
         self._tcp = m.site("tcp").id
         self._arm_act = np.array([m.actuator(f"actuator{i}").id for i in range(1, 8)])
         self._grip_act = m.actuator("actuator8").id
@@ -162,12 +180,21 @@ class PandaToolEnv(ToolEnv):
         self._ctrl_lo = m.actuator_ctrlrange[self._arm_act, 0]
         self._ctrl_hi = m.actuator_ctrlrange[self._arm_act, 1]
         self.table_geom = m.geom("table_top").id
-        self.finger_geom_ids = np.array([g for g in range(m.ngeom)
-                                         if m.body(m.geom_bodyid[g]).name in
-                                         ("left_finger", "right_finger")])
-        self.robot_geom_ids = np.array([g for g in range(m.ngeom) if m.geom_bodyid[g] != 0
-                                        and m.body(m.geom_bodyid[g]).rootid
-                                        == m.body("link0").rootid])
+        self.finger_geom_ids = np.array(
+            [
+                g
+                for g in range(m.ngeom)
+                if m.body(m.geom_bodyid[g]).name in ("left_finger", "right_finger")
+            ]
+        )
+        self.robot_geom_ids = np.array(
+            [
+                g
+                for g in range(m.ngeom)
+                if m.geom_bodyid[g] != 0
+                and m.body(m.geom_bodyid[g]).rootid == m.body("link0").rootid
+            ]
+        )
         self._jac = np.zeros((6, m.nv))
         self._err6 = np.zeros(6)
         self._quat_tmp = np.zeros(4)
@@ -249,9 +276,11 @@ class PandaToolEnv(ToolEnv):
         return np.concatenate([self.arm_qpos(), self.data.qpos[self._finger_qadr]])
 
     def tcp_pose(self) -> tuple[np.ndarray, np.ndarray]:
-        """TCP position (3,) [m] and rotation (3, 3) in the world; its z points along the fingers."""
-        return (self.data.site_xpos[self._tcp].copy(),
-                self.data.site_xmat[self._tcp].reshape(3, 3).copy())
+        """TCP position (3,) [m] and rotation (3, 3) in the world; z points along the fingers."""
+        return (
+            self.data.site_xpos[self._tcp].copy(),
+            self.data.site_xmat[self._tcp].reshape(3, 3).copy(),
+        )
 
     def grip_width(self) -> float:
         """Distance between the fingers [m] (0 to 0.08)."""
@@ -273,6 +302,12 @@ class PandaToolEnv(ToolEnv):
         quat = self._quat_obs
         mujoco.mju_mat2Quat(quat, d.site_xmat[self._tcp])
         q = d.qpos
-        return np.concatenate([q[self._arm_q], d.qvel[self._arm_v],
-                               (q[self._finger_qadr[0]] + q[self._finger_qadr[1]],),
-                               d.site_xpos[self._tcp], quat])
+        return np.concatenate(
+            [
+                q[self._arm_q],
+                d.qvel[self._arm_v],
+                (q[self._finger_qadr[0]] + q[self._finger_qadr[1]],),
+                d.site_xpos[self._tcp],
+                quat,
+            ]
+        )

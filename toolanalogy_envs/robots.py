@@ -27,21 +27,28 @@ def _is_visual_only(geom: mujoco.MjsGeom) -> bool:
     return geom.contype == 0 and geom.conaffinity == 0
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _template(robot: str, visual: bool) -> mujoco.MjSpec:
     try:
         import mujoco_menagerie
     except ImportError as exc:  # pragma: no cover - a required dependency
-        raise SimulationError("mujoco-menagerie is not installed: pip install mujoco-menagerie") from exc
+        raise SimulationError(
+            "mujoco-menagerie is not installed: pip install mujoco-menagerie"
+        ) from exc
     model_dir, entry = ROBOTS[robot]
     try:
         spec = mujoco_menagerie.get(model_dir).spec(entry)
     except Exception as exc:
         root = os.environ.get("MENAGERIE_ROOT")
-        hint = (f"MENAGERIE_ROOT={root!r} does not hold {model_dir}/" if root else
-                "set MENAGERIE_ROOT to a local Menagerie copy to work offline "
-                "(e.g. export MENAGERIE_ROOT=$PWD/../shared/menagerie)")
-        raise SimulationError(f"could not load the Menagerie robot {model_dir!r}: {exc}; {hint}") from exc
+        hint = (
+            f"MENAGERIE_ROOT={root!r} does not hold {model_dir}/"
+            if root
+            else "set MENAGERIE_ROOT to a local Menagerie copy to work offline "
+            "(e.g. export MENAGERIE_ROOT=$PWD/../shared/menagerie)"
+        )
+        raise SimulationError(
+            f"could not load the Menagerie robot {model_dir!r}: {exc}; {hint}"
+        ) from exc
     if not visual:
         for geom in list(spec.geoms):
             if _is_visual_only(geom):

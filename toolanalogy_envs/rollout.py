@@ -72,12 +72,14 @@ def _env_for(env_id: str, tool: Tool) -> gym.Env:
     return env
 
 
-def rollout(env_id: str, tool: Tool | str | None = None, *, seed: int,
-            mass: float | None = None) -> RolloutResult:
+def rollout(
+    env_id: str, tool: Tool | str | None = None, *, seed: int, mass: float | None = None
+) -> RolloutResult:
     """Run the task's keypoint skill once and report success from the physics.
 
     Args:
-        env_id: ``"ToolPull-v0"`` (or the task name ``"pull"``), ``"ToolScoop-v0"``, ``"ToolReach-v0"``.
+        env_id: ``"ToolPull-v0"`` (or the task name ``"pull"``), ``"ToolScoop-v0"`` or
+            ``"ToolReach-v0"``.
         tool: A Tool, a registered name, a tool file path, or None for the task's source tool.
         seed: Reset seed; the same seed gives the same rollout.
         mass: Optional mass override [kg].
@@ -101,10 +103,16 @@ def rollout(env_id: str, tool: Tool | str | None = None, *, seed: int,
     metrics = dict(skill.run() or {})
     info = env.evaluate()
     metrics.update({k: v for k, v in info.items() if k not in ("is_success", "unstable")})
-    return RolloutResult(success=bool(info["is_success"]), unstable=bool(info["unstable"]),
-                         seed=int(seed), tool=resolved.name, mass=resolved.mass,
-                         wall_time=time.perf_counter() - t0, sim_time=env.data.time - sim_start,
-                         metrics=_jsonable(metrics))
+    return RolloutResult(
+        success=bool(info["is_success"]),
+        unstable=bool(info["unstable"]),
+        seed=int(seed),
+        tool=resolved.name,
+        mass=resolved.mass,
+        wall_time=time.perf_counter() - t0,
+        sim_time=env.data.time - sim_start,
+        metrics=_jsonable(metrics),
+    )
 
 
 def _entry_point_class(entry_point):

@@ -65,15 +65,30 @@ def add_tool_body(
     b.explicitinertial = True
     b.mass = tool.mass
     b.ipos = com
-    b.fullinertia = [inertia[0, 0], inertia[1, 1], inertia[2, 2],
-                     inertia[0, 1], inertia[0, 2], inertia[1, 2]]
+    b.fullinertia = [
+        inertia[0, 0],
+        inertia[1, 1],
+        inertia[2, 2],
+        inertia[0, 1],
+        inertia[0, 2],
+        inertia[1, 2],
+    ]
     for i, shape in enumerate(tool.collision_shapes()):
-        kwargs = dict(name=f"{tool_geom_prefix(body)}{i}", type=_GEOM_TYPES[shape.kind],
-                      rgba=list(rgba), friction=[tool.friction, torsional_friction, 0.0001], condim=condim,
-                      pos=list(shape.pos), quat=list(shape.quat), solref=list(solref))
+        kwargs = dict(
+            name=f"{tool_geom_prefix(body)}{i}",
+            type=_GEOM_TYPES[shape.kind],
+            rgba=list(rgba),
+            friction=[tool.friction, torsional_friction, 0.0001],
+            condim=condim,
+            pos=list(shape.pos),
+            quat=list(shape.quat),
+            solref=list(solref),
+        )
         if shape.kind == "mesh":
             mesh_name = f"{body}_hull{i}"
-            spec.add_mesh(name=mesh_name, uservert=np.asarray(shape.vertices, dtype=np.float64).ravel())
+            spec.add_mesh(
+                name=mesh_name, uservert=np.asarray(shape.vertices, dtype=np.float64).ravel()
+            )
             kwargs.update(meshname=mesh_name, pos=[0.0, 0.0, 0.0], quat=[1.0, 0.0, 0.0, 0.0])
         else:
             kwargs["size"] = list(shape.size)
@@ -92,8 +107,14 @@ def add_box(
     euler: Sequence[float] | None = None,
 ) -> mujoco.MjsGeom:
     """Add a static or attached box geom (half-sizes [m]) to a body."""
-    kwargs = dict(name=name, type=mujoco.mjtGeom.mjGEOM_BOX, size=list(half_size), pos=list(pos),
-                  rgba=list(rgba), friction=[friction, 0.005, 0.0001])
+    kwargs = dict(
+        name=name,
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=list(half_size),
+        pos=list(pos),
+        rgba=list(rgba),
+        friction=[friction, 0.005, 0.0001],
+    )
     geom = parent.add_geom(**kwargs)
     if euler is not None:
         geom.alt.euler = list(euler)

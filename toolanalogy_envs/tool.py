@@ -51,8 +51,9 @@ def _check_mass(mass: float) -> float:
     except (TypeError, ValueError):
         raise ToolError(f"mass must be a number in kg, got {mass!r}") from None
     if not np.isfinite(value) or value <= 0:
-        raise ToolError(f"mass must be a positive, finite number of kilograms, got {mass!r}; "
-                        "pass e.g. mass=0.3")
+        raise ToolError(
+            f"mass must be a positive, finite number of kilograms, got {mass!r}; pass e.g. mass=0.3"
+        )
     return value
 
 
@@ -93,8 +94,10 @@ class Tool:
         points = {k: _as_point(k, v) for k, v in self.keypoints.items()}
         missing = [k for k in REQUIRED_KEYPOINTS if k not in points]
         if missing:
-            raise ToolError(f"tool {self.name!r} lacks keypoints {missing}; pass keypoints="
-                            "{'grasp': (x, y, z), 'contact': (x, y, z)} in metres, tool frame")
+            raise ToolError(
+                f"tool {self.name!r} lacks keypoints {missing}; pass keypoints="
+                "{'grasp': (x, y, z), 'contact': (x, y, z)} in metres, tool frame"
+            )
         object.__setattr__(self, "keypoints", points)
         _check_keypoints_on_mesh(self.mesh, points, self.name)
 
@@ -113,8 +116,10 @@ class Tool:
     ) -> Tool:
         """A tool from a mesh [m] (after ``scale``); collision comes from CoACD hulls."""
         if not isinstance(mesh, trimesh.Trimesh):
-            raise ToolError(f"expected a trimesh.Trimesh, got {type(mesh).__name__}; "
-                            "load scenes with trimesh.load(..., force='mesh')")
+            raise ToolError(
+                f"expected a trimesh.Trimesh, got {type(mesh).__name__}; "
+                "load scenes with trimesh.load(..., force='mesh')"
+            )
         if not np.isfinite(scale) or scale <= 0:
             raise ToolError(f"scale must be a positive number, got {scale!r}")
         mesh = mesh.copy()
@@ -126,8 +131,9 @@ class Tool:
             part = part.copy()
             part.apply_scale(scale)
             scaled_parts[part_name] = part
-        return cls(name=name, mesh=mesh, mass=mass, keypoints=kps, parts=scaled_parts,
-                   friction=friction)
+        return cls(
+            name=name, mesh=mesh, mass=mass, keypoints=kps, parts=scaled_parts, friction=friction
+        )
 
     @classmethod
     def from_file(
@@ -154,16 +160,24 @@ class Tool:
         if not path.exists():
             raise ToolError(f"mesh file {str(path)!r} does not exist; check the path")
         if path.suffix.lower() not in SUPPORTED_FORMATS:
-            raise ToolError(f"unsupported mesh format {path.suffix!r} for {str(path)!r}; "
-                            f"use one of {', '.join(SUPPORTED_FORMATS)}")
+            raise ToolError(
+                f"unsupported mesh format {path.suffix!r} for {str(path)!r}; "
+                f"use one of {', '.join(SUPPORTED_FORMATS)}"
+            )
         try:
             mesh = trimesh.load(path, force="mesh", process=True)
         except Exception as exc:  # trimesh raises many types for corrupt files
             raise ToolError(f"could not read mesh {str(path)!r}: {exc}; check the file") from exc
         if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
             raise ToolError(f"mesh file {str(path)!r} holds no triangles; export a triangle mesh")
-        return cls.from_trimesh(mesh, mass=mass, keypoints=keypoints, name=name or path.stem,
-                                friction=friction, scale=scale)
+        return cls.from_trimesh(
+            mesh,
+            mass=mass,
+            keypoints=keypoints,
+            name=name or path.stem,
+            friction=friction,
+            scale=scale,
+        )
 
     @classmethod
     def from_assembly(
@@ -180,11 +194,21 @@ class Tool:
         parts = assembly.to_meshes()
         mesh = trimesh.util.concatenate(list(parts.values()))
         keypoints = dict(assembly.keypoints_in_tool_frame())
-        keypoints.update({k: np.asarray(v, dtype=float) for k, v in (extra_keypoints or {}).items()})
+        keypoints.update(
+            {k: np.asarray(v, dtype=float) for k, v in (extra_keypoints or {}).items()}
+        )
         shapes = assembly.collision_shapes()
-        return cls(name=name, mesh=mesh, mass=mass, keypoints=keypoints, parts=parts,
-                   friction=friction, primitives=None if shapes is None else tuple(shapes),
-                   assembly=assembly, metadata=dict(metadata or {}))
+        return cls(
+            name=name,
+            mesh=mesh,
+            mass=mass,
+            keypoints=keypoints,
+            parts=parts,
+            friction=friction,
+            primitives=None if shapes is None else tuple(shapes),
+            assembly=assembly,
+            metadata=dict(metadata or {}),
+        )
 
     # ----------------------------------------------------------------- variants
     def with_mass(self, kg: float) -> Tool:
@@ -228,9 +252,11 @@ class Tool:
                 cached = tuple(self.primitives)
             else:
                 cached = tuple(
-                    CollisionShape("mesh", (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0),
-                                   hull)
-                    for hull in convex_hulls(self.mesh, DecompositionSettings()))
+                    CollisionShape(
+                        "mesh", (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0), hull
+                    )
+                    for hull in convex_hulls(self.mesh, DecompositionSettings())
+                )
             self.__dict__["_collision"] = cached
         return cached
 
@@ -266,9 +292,14 @@ class Tool:
 
     def describe(self) -> dict[str, object]:
         """A JSON-ready summary: name, mass [kg], extent [m], keypoints [m], parts."""
-        return {"name": self.name, "mass": self.mass, "extent": self.extent.round(4).tolist(),
-                "keypoints": {k: v.round(4).tolist() for k, v in self.keypoints.items()},
-                "parts": sorted(self.parts), "friction": self.friction}
+        return {
+            "name": self.name,
+            "mass": self.mass,
+            "extent": self.extent.round(4).tolist(),
+            "keypoints": {k: v.round(4).tolist() for k, v in self.keypoints.items()},
+            "parts": sorted(self.parts),
+            "friction": self.friction,
+        }
 
     def __getstate__(self) -> dict:
         # Meshes travel as plain geometry: a pickled trimesh carries caches (a spatial index)
@@ -286,7 +317,8 @@ class Tool:
 
     def __repr__(self) -> str:
         ext = "x".join(f"{e:.3f}" for e in self.extent)
-        return f"Tool({self.name!r}, mass={self.mass:.3f} kg, extent={ext} m, parts={sorted(self.parts)})"
+        parts = sorted(self.parts)
+        return f"Tool({self.name!r}, mass={self.mass:.3f} kg, extent={ext} m, parts={parts})"
 
 
 def _mesh_state(mesh: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray]:
@@ -302,25 +334,31 @@ def _validate_mesh(mesh: trimesh.Trimesh, name: str) -> None:
     if not isinstance(mesh, trimesh.Trimesh):
         raise ToolError(f"tool {name!r}: mesh must be a trimesh.Trimesh, got {type(mesh).__name__}")
     if len(mesh.vertices) == 0 or len(mesh.faces) == 0:
-        raise ToolError(f"tool {name!r}: the mesh is empty (no vertices or faces); "
-                        "give a mesh with triangles")
+        raise ToolError(
+            f"tool {name!r}: the mesh is empty (no vertices or faces); give a mesh with triangles"
+        )
     if not np.all(np.isfinite(mesh.vertices)):
         bad = int((~np.isfinite(mesh.vertices)).any(axis=1).sum())
-        raise ToolError(f"tool {name!r}: {bad} mesh vertices are NaN or infinite; repair or "
-                        "re-export the mesh")
+        raise ToolError(
+            f"tool {name!r}: {bad} mesh vertices are NaN or infinite; repair or re-export the mesh"
+        )
     extent = float(np.max(mesh.extents))
     if extent > _MAX_EXTENT:
         raise ToolError(
             f"tool {name!r} is {extent:.1f} units across, which as metres is larger than any tool "
             f"a robot here can carry; the mesh is probably in millimetres (pass scale=0.001) or "
-            f"centimetres (scale=0.01)")
+            f"centimetres (scale=0.01)"
+        )
     if extent < _MIN_EXTENT:
-        raise ToolError(f"tool {name!r} is only {extent * 1000:.2f} mm across; the mesh is "
-                        "probably in other units: pass scale= to convert it to metres")
+        raise ToolError(
+            f"tool {name!r} is only {extent * 1000:.2f} mm across; the mesh is "
+            "probably in other units: pass scale= to convert it to metres"
+        )
 
 
-def _check_keypoints_on_mesh(mesh: trimesh.Trimesh, keypoints: Mapping[str, np.ndarray],
-                             name: str) -> None:
+def _check_keypoints_on_mesh(
+    mesh: trimesh.Trimesh, keypoints: Mapping[str, np.ndarray], name: str
+) -> None:
     names = list(keypoints)
     points = np.array([keypoints[k] for k in names])
     _, distance, _ = trimesh.proximity.closest_point(mesh, points)
@@ -331,4 +369,5 @@ def _check_keypoints_on_mesh(mesh: trimesh.Trimesh, keypoints: Mapping[str, np.n
             raise ToolError(
                 f"tool {name!r}: keypoint {kp!r} at {np.round(keypoints[kp], 3).tolist()} m lies "
                 f"{dist * 100:.1f} cm from the mesh surface (allowed: {tolerance * 100:.1f} cm); "
-                "give keypoints on the tool, in the mesh's frame and units")
+                "give keypoints on the tool, in the mesh's frame and units"
+            )

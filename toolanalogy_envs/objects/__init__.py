@@ -14,4 +14,11 @@ from toolanalogy_envs.objects.registry import (
     tool_names,
 )
 
-__all__ = ["ToolEntry", "load_tool_file", "make_tool", "register_tool", "tool_entries", "tool_names"]
+__all__ = [
+    "ToolEntry",
+    "load_tool_file",
+    "make_tool",
+    "register_tool",
+    "tool_entries",
+    "tool_names",
+]

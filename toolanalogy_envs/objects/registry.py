@@ -17,7 +17,14 @@ from collections.abc import Callable
 from toolanalogy_envs.errors import ToolError, UnknownNameError
 from toolanalogy_envs.tool import Tool
 
-__all__ = ["ToolEntry", "load_tool_file", "make_tool", "register_tool", "tool_entries", "tool_names"]
+__all__ = [
+    "ToolEntry",
+    "load_tool_file",
+    "make_tool",
+    "register_tool",
+    "tool_entries",
+    "tool_names",
+]
 
 # Modules whose import registers tools. Add new object modules here.
 _OBJECT_MODULES = (
@@ -58,8 +65,9 @@ def register_tool(name: str, *, tasks: tuple[str, ...], role: str, description: 
 
     def decorator(builder: Callable[[], Tool]) -> Callable[[], Tool]:
         doc = (builder.__doc__ or "").strip().splitlines()
-        _REGISTRY[name] = ToolEntry(name, builder, tuple(tasks), role,
-                                    description or (doc[0] if doc else ""))
+        _REGISTRY[name] = ToolEntry(
+            name, builder, tuple(tasks), role, description or (doc[0] if doc else "")
+        )
         return builder
 
     return decorator
@@ -74,8 +82,11 @@ def _load_modules() -> None:
 def tool_entries(*, task: str | None = None, role: str | None = None) -> list[ToolEntry]:
     """Registered tools, optionally filtered by task and role, sorted by name."""
     _load_modules()
-    return [e for _, e in sorted(_REGISTRY.items())
-            if (task is None or task in e.tasks) and (role is None or e.role == role)]
+    return [
+        e
+        for _, e in sorted(_REGISTRY.items())
+        if (task is None or task in e.tasks) and (role is None or e.role == role)
+    ]
 
 
 def tool_names(*, task: str | None = None, role: str | None = None) -> list[str]:
@@ -114,8 +125,9 @@ def load_tool_file(path: str | pathlib.Path) -> Tool:
         if not spec_path.exists():
             raise ToolError(
                 f"{str(path)!r} has no sidecar {spec_path.name!r} giving its mass and keypoints; "
-                "write one ({\"mass\": 0.3, \"keypoints\": {\"grasp\": [...], \"contact\": [...]}}) "
-                "or pass a toolanalogy_envs.Tool built with Tool.from_file(...)")
+                'write one ({"mass": 0.3, "keypoints": {"grasp": [...], "contact": [...]}}) '
+                "or pass a toolanalogy_envs.Tool built with Tool.from_file(...)"
+            )
     if not spec_path.exists():
         raise ToolError(f"tool file {str(spec_path)!r} does not exist; check the path")
     try:
@@ -128,6 +140,11 @@ def load_tool_file(path: str | pathlib.Path) -> Tool:
     mesh_path = path if spec_path is not path else spec_path.parent / spec.get("mesh", "")
     if spec_path is path and "mesh" not in spec:
         raise ToolError(f"tool file {str(spec_path)!r} lacks 'mesh' (the mesh path); add it")
-    return Tool.from_file(mesh_path, mass=spec["mass"], keypoints=spec["keypoints"],
-                          scale=spec.get("scale", 1.0), name=spec.get("name"),
-                          friction=spec.get("friction", 1.0))
+    return Tool.from_file(
+        mesh_path,
+        mass=spec["mass"],
+        keypoints=spec["keypoints"],
+        scale=spec.get("scale", 1.0),
+        name=spec.get("name"),
+        friction=spec.get("friction", 1.0),
+    )

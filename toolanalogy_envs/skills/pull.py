@@ -28,6 +28,7 @@ Phases:
 from __future__ import annotations
 
 import dataclasses
+import logging
 from typing import Any
 
 import mink
@@ -105,7 +106,15 @@ def tool_surface_points(tool) -> np.ndarray:
     """Deterministic surface samples (n, 3) [m] of a tool, tool frame (cached per tool)."""
     points = _POINTS_CACHE.get(tool.content_hash)
     if points is None:
-        samples, _ = trimesh.sample.sample_surface_even(tool.mesh, 3000, seed=0)
+        # Even sampling may return a few points short of 3000; trimesh logs that as a warning,
+        # which is noise here.
+        trimesh_log = logging.getLogger("trimesh")
+        level = trimesh_log.level
+        trimesh_log.setLevel(logging.ERROR)
+        try:
+            samples, _ = trimesh.sample.sample_surface_even(tool.mesh, 3000, seed=0)
+        finally:
+            trimesh_log.setLevel(level)
         points = np.vstack([samples, tool.mesh.vertices])
         if len(_POINTS_CACHE) > 64:
             _POINTS_CACHE.clear()
