@@ -3,6 +3,10 @@
 Subcommands:
     rollout   run a task's skill with a tool on N seeds and print each outcome
     tools     list the built-in tools (source tools, variants, library objects)
+    gt        ground truth by simulation: success rate and label of every library object
+    train     discover a task's causal features and write model.json + sensitivity plot
+    select    classify and rank a task's candidate objects with a model (--execute runs one)
+    bench     every method's top-n accuracy on the tasks, the paper's Table 1 beside ours, plots
 
 Run ``toolanalogy <subcommand> --help`` for the options of each.
 """
@@ -19,7 +23,6 @@ __all__ = ["main"]
 
 def _cmd_rollout(args: argparse.Namespace) -> int:
     import toolanalogy_envs as te
-
     from toolanalogy_envs.rollout import env_id_for
 
     env_id = env_id_for(args.task)
@@ -76,10 +79,112 @@ def _cmd_tools(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_gt(args: argparse.Namespace) -> int:
+    import pathlib
+
+    from toolanalogy_reasoner.ground_truth import DEFAULT_STORE, ground_truth, save_ground_truth
+    from toolanalogy_reasoner.sweeps import LocalProcessExecutor, SerialExecutor
+
+    out = pathlib.Path(args.out) if args.out else pathlib.Path(".")
+    store = args.store or (out / "sweeps.sqlite" if args.out else DEFAULT_STORE)
+    if args.workers is not None and args.workers < 0:
+        from toolanalogy_reasoner.errors import SweepError
+
+        raise SweepError(f"--workers must be >= 0 (0 runs in this process), got {args.workers}")
+    executor = (SerialExecutor() if args.workers == 0
+                else LocalProcessExecutor(n_workers=args.workers))
+    seeds = range(args.first_seed, args.first_seed + args.seeds)
+    with executor:
+        gt = ground_truth(args.task, seeds=seeds, objects=args.objects or None, store=store,
+                          executor=executor, progress=not args.no_progress)
+    json_path, md_path = save_ground_truth(gt, out)
+    print(f"{gt.env_id}: {len(gt.objects)} objects x {len(seeds)} seeds "
+          f"({gt.n_run} rollouts run, {gt.n_skipped} from the store {store})")
+    print(gt.to_text())
+    print(gt.balance_message())
+    print(f"wrote {json_path} and {md_path}")
+    return 0
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    import pathlib
+
+    from toolanalogy_reasoner.pipeline import model_summary, train
+
+    out = pathlib.Path(args.out)
+    result = train(args.task, suggester=args.suggester, seeds=args.seeds, out=out,
+                   store=args.store, workers=args.workers, n_values=args.values,
+                   refine_steps=args.refine, joint_cap=args.joint_cap, seed=args.seed,
+                   progress=not args.no_progress,
+                   log=None if args.json else (lambda line: print(line, flush=True)))
+    if args.json:
+        json.dump(result.model.to_json(), sys.stdout, indent=2)
+        print()
+        return 0
+    print(model_summary(result.model))
+    t = result.timings
+    print(f"{result.n_tools} counterfactual tools x {args.seeds} seeds: {result.n_run} rollouts "
+          f"run, {result.n_skipped} from the store; {t['total']:.1f} s in all "
+          f"(sweeps {t['sweep'] + t['refine'] + t['joint']:.1f} s)")
+    return 0
+
+
+def _cmd_select(args: argparse.Namespace) -> int:
+    from toolanalogy_reasoner.pipeline import execute, select
+
+    log = None if args.json else (lambda line: print(f"  observed {line}", flush=True))
+    selection = select(args.model, task=args.task, objects=args.objects or None,
+                       seed=args.seed, method=args.method, complete=args.complete,
+                       vlm=None if args.no_vlm else "auto", log=log)
+    if args.execute:
+        selection = execute(selection, log=None if args.json else print)
+    if args.json:
+        rows = selection.to_json(full=args.full)
+        if args.execute:
+            json.dump({"candidates": rows, "executions": [e.to_json() for e in
+                                                          selection.executions],
+                       "chosen": selection.chosen}, sys.stdout, indent=2)
+        else:
+            json.dump(rows, sys.stdout, indent=2)
+        print()
+    else:
+        print(selection.to_text())
+    if args.execute and selection.chosen is None:
+        return 1
+    return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from toolanalogy_reasoner.bench import BenchConfig, quick_config, run_benchmark, write_report
+
+    if args.report_only:
+        print(f"wrote {write_report(args.out)} and the plots")
+        return 0
+    given = {k: getattr(args, k) for k in ("seeds", "gt_seeds", "train_seeds", "joint_cap",
+                                            "generated", "generated_seeds")
+             if getattr(args, k) is not None}
+    given.update(tasks=tuple(t.strip() for t in args.tasks.split(",") if t.strip()),
+                 workers=args.workers, store=args.store)
+    if args.methods:
+        given["methods"] = tuple(m.strip() for m in args.methods.split(",") if m.strip())
+    config = quick_config(**given) if args.quick else BenchConfig(**given)
+    results = run_benchmark(config, args.out, progress=not args.no_progress,
+                            log=lambda line: print(line, flush=True))
+    for task, rows in results.items():
+        cells = []
+        for key, row in rows.items():
+            value = ("not run" if row["status"] != "ok" else
+                     f"{100 * row['top_n_accuracy']:.0f} ± {100 * row['std']:.0f} %")
+            cells.append(f"{key} {value}")
+        print(f"{task}: {', '.join(cells)}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="toolanalogy",
-        description="ToolAnalogy Gym: creative robot tool use by counterfactual reasoning, in MuJoCo.",
+        description="ToolAnalogy Gym: creative robot tool use by counterfactual reasoning, "
+        "in MuJoCo.",
         epilog="Offline use: export MENAGERIE_ROOT=/path/to/menagerie so robots load from disk.",
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -116,6 +221,138 @@ def build_parser() -> argparse.ArgumentParser:
         help="only tools of this role",
     )
     p.set_defaults(func=_cmd_tools)
+
+    p = sub.add_parser(
+        "gt",
+        help="ground truth by simulation for a task's library objects",
+        description="Run every library object of a task (true mesh, mass and keypoints) "
+        "through the task's skill on N seeds with the resumable sweep runner, print each "
+        "object's success rate and label (suitable at >= 50%), and save "
+        "DIR/gt_<task>.json and DIR/gt_<task>.md. Finished rollouts are kept in a SQLite "
+        "store, so an interrupted run resumes and a rerun only runs what is missing.",
+    )
+    p.add_argument("--task", required=True, help="task name (pull, scoop, reach) or env id")
+    p.add_argument("--seeds", type=int, default=10, help="number of seeds (default 10)")
+    p.add_argument("--first-seed", type=int, default=0, help="first seed (default 0)")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="folder for gt_<task>.json / .md (default: the current folder)")
+    p.add_argument("--store", default=None, metavar="PATH",
+                   help="result store (default DIR/sweeps.sqlite with --out, else "
+                   "~/.cache/toolanalogy/sweeps.sqlite)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="worker processes (default: all CPUs; 0 runs in this process)")
+    p.add_argument("--objects", nargs="+", default=None, metavar="NAME",
+                   help="only these library objects (default: all of the task)")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    p.set_defaults(func=_cmd_gt)
+    p = sub.add_parser(
+        "train",
+        help="discover a task's causal features and write a causal model file",
+        description="Suggest features of the task's source tool, make 10 counterfactual "
+        "edits per feature, run each on N seeds with the resumable sweep runner, test which "
+        "features are causal (seed-stratified permutation test, Holm-corrected), refine the "
+        "causal working ranges, sample the joint grid of the causal features, and write "
+        "the model (JSON) and the sensitivity plot (<stem>_sensitivity.png) next to it. "
+        "Finished rollouts are kept in the store, so a rerun only simulates what is missing.",
+    )
+    p.add_argument("--task", required=True, help="task name (pull, scoop, reach) or env id")
+    p.add_argument("--suggester", default="offline", choices=["offline", "vlm"],
+                   help="feature suggester (default offline; vlm needs TOOLANALOGY_VLM_BASE_URL "
+                   "and TOOLANALOGY_VLM_MODEL)")
+    p.add_argument("--seeds", type=int, default=10, help="seeds per counterfactual (default 10)")
+    p.add_argument("--values", type=int, default=10,
+                   help="edit values per feature (default 10)")
+    p.add_argument("--refine", type=int, default=2, metavar="N",
+                   help="bisection rounds per working-range boundary (default 2; 0: none)")
+    p.add_argument("--joint-cap", type=int, default=48, metavar="N",
+                   help="most joint-grid settings of the causal features (default 48; 0: none)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the permutation test and the joint-grid sample (default 0)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="worker processes (default: all CPUs; 0 runs in this process)")
+    p.add_argument("--store", default=None, metavar="PATH",
+                   help="result store (default ~/.cache/toolanalogy/sweeps.sqlite)")
+    p.add_argument("--out", required=True, metavar="MODEL_JSON", help="model file to write")
+    p.add_argument("--json", action="store_true", help="print the model as JSON")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
+    p.set_defaults(func=_cmd_train)
+
+    p = sub.add_parser(
+        "select",
+        help="classify a task's candidate objects with a causal model and rank them",
+        description="Observe every library candidate of the task (one depth view; a mass "
+        "from the joint torques of a lift), fit the source tool's causal sliders to its "
+        "point cloud, check each causal value against its working range, and print the "
+        "ranked candidates with one line of explanation each. Objects that look hollow get "
+        "the VLM boundary classifier as a second opinion when an endpoint is configured. "
+        "--execute runs the best candidate with its transferred keypoints and moves on to "
+        "the next suitable one on failure.",
+    )
+    p.add_argument("--task", required=True, help="task name (pull, scoop, reach) or env id")
+    p.add_argument("--model", required=True, metavar="MODEL_JSON",
+                   help="causal model file written by `toolanalogy train`")
+    p.add_argument("--seed", type=int, default=0,
+                   help="scene seed for observing (and executing) the objects (default 0)")
+    p.add_argument("--objects", nargs="+", default=None, metavar="NAME",
+                   help="only these candidates (default: the task's library objects)")
+    p.add_argument("--method", default="sequential", choices=["sequential", "fast"],
+                   help="classifier optimiser (default sequential, the paper's search; fast is "
+                   "the precomputed lattice)")
+    p.add_argument("--complete", action="store_true",
+                   help="complete each cloud by mirror symmetry before fitting")
+    p.add_argument("--no-vlm", action="store_true",
+                   help="never ask the VLM second opinion, even with an endpoint configured")
+    p.add_argument("--execute", action="store_true",
+                   help="run the suitable candidates, best first, until one succeeds")
+    p.add_argument("--json", action="store_true",
+                   help="print [{name, suitable, score, explanation, inferred}] as JSON")
+    p.add_argument("--full", action="store_true", help="with --json: add every detail")
+    p.set_defaults(func=_cmd_select)
+
+    p = sub.add_parser(
+        "bench",
+        help="benchmark every method against the simulated ground truth (the paper's Table 1)",
+        description="Per task: simulate the ground truth of the library objects, train the "
+        "reasoner on the source tool, and rank the candidates with it and with every "
+        "baseline on N placement seeds; report each method's top-n accuracy (n = suitable "
+        "objects), mean and std over seeds, beside the paper's numbers. Also the feature "
+        "sensitivity, the accuracy against the number of causal features on generated "
+        "objects (with the seed-disagreement ceiling) and the time per object. Writes "
+        "DIR/results.json, DIR/results.md, DIR/details.json and PNG plots. Everything "
+        "simulated is kept in the sweep store, so a rerun simulates only what is missing.",
+    )
+    p.add_argument("--tasks", default="pull,scoop,reach",
+                   help="comma-separated tasks (default pull,scoop,reach)")
+    p.add_argument("--seeds", type=int, default=None,
+                   help="placement seeds per task (default 10; --quick 2)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--quick", action="store_true",
+                   help="small counts for CI (2 seeds, 3 ground-truth seeds, 4 training seeds "
+                   "x 4 edit values, 6 generated objects); a few minutes per task")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="worker processes (default: all CPUs; 0 runs in this process)")
+    p.add_argument("--store", default=None, metavar="PATH",
+                   help="result store (default ~/.cache/toolanalogy/sweeps.sqlite, shared "
+                   "with `toolanalogy gt` and `toolanalogy train`)")
+    p.add_argument("--generated", type=int, default=None, metavar="N",
+                   help="generated objects per task for the ablation (default 1000, the "
+                   "paper's; --quick 6; 0 skips it)")
+    p.add_argument("--generated-seeds", type=int, default=None, metavar="N",
+                   help="rollouts per generated object (default 3; --quick 2)")
+    p.add_argument("--gt-seeds", type=int, default=None, metavar="N",
+                   help="rollouts per library object for its label (default 10; --quick 3)")
+    p.add_argument("--train-seeds", type=int, default=None, metavar="N",
+                   help="seeds per counterfactual in training (default 10; --quick 4)")
+    p.add_argument("--joint-cap", type=int, default=None, metavar="N",
+                   help="joint-grid settings in training (default 0: the grid only fills the "
+                   "model's interaction table, not the working ranges; train's default is 48)")
+    p.add_argument("--methods", default=None,
+                   help="comma-separated subset of ours,vlm_rgb,vlm_tobj,dino,magic,cotdet,"
+                   "gt_object (default all)")
+    p.add_argument("--report-only", action="store_true",
+                   help="only rebuild DIR/results.md and the plots from DIR's JSON files")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
+    p.set_defaults(func=_cmd_bench)
     return parser
 
 
