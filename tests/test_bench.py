@@ -240,8 +240,12 @@ def test_report_only_rebuilds_the_report_from_the_json_files(quick_run, tmp_path
     (tmp_path / "models").mkdir()
     (tmp_path / "models" / "reach.json").write_text((out / "models" / "reach.json").read_text())
     assert main(["bench", "--out", str(tmp_path), "--report-only"]) == 0
-    assert (tmp_path / "results.md").read_text() == (out / "results.md").read_text().replace(
-        str(out), str(tmp_path))
+    # The report quotes the run's configuration verbatim (its store path may lie under either
+    # directory), so compare with both output directories masked.
+    def masked(text: str) -> str:
+        return text.replace(str(tmp_path), "<OUT>").replace(str(out), "<OUT>")
+
+    assert masked((tmp_path / "results.md").read_text()) == masked((out / "results.md").read_text())
     assert (tmp_path / "ablation.png").is_file()
 
 

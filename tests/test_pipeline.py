@@ -299,7 +299,7 @@ def test_held_out_edited_tools_are_recovered_and_judged_like_the_simulator(pull_
                             progress=False)
     rates = {row.tool_hash: row.success_rate for row in outcome.summary()}
     selector = pipeline.Selector(model, task="pull", vlm=None)
-    agree, errors = 0, {f.name: [] for f in model.causal_features}
+    agree, off, bad_bounds = 0, [], []
     for i, tool in enumerate(tools):
         report = selector.assess(tool, seed=i)
         works = rates[tool.content_hash] >= 0.5
@@ -309,18 +309,20 @@ def test_held_out_edited_tools_are_recovered_and_judged_like_the_simulator(pull_
             truth = tool.mass if f.kind == "physical" else table[f.name].measure(tool)
             got = report.inferred[f.name]
             if f.name == "mass" and report.mass["lower_bound"]:
-                assert got <= truth * 1.05  # a lower bound must not exceed the truth
+                if got > truth * 1.05:  # a lower bound must not exceed the truth
+                    bad_bounds.append((i, round(got, 3), round(truth, 3)))
                 continue
-            errors[f.name].append(abs(got - truth) / _sweep_step(table[f.name], truth))
-    for name, errs in errors.items():
-        assert max(errs) <= 1.0, (name, np.round(errs, 2))
-    assert agree >= math.ceil(0.8 * N_HELD_OUT), agree
+            steps = abs(got - truth) / _sweep_step(table[f.name], truth)
+            if steps > 1.0:
+                off.append((i, f.name, round(steps, 2)))
+    # Every check is reported together, so one failure does not hide the others.
+    summary = (f"agreement {agree}/{N_HELD_OUT}; values off by more than one sweep step "
+               f"(tool, feature, steps): {off}; mass lower bounds above the truth (tool, "
+               f"estimate, truth): {bad_bounds}")
+    assert agree >= math.ceil(0.8 * N_HELD_OUT) and not off and not bad_bounds, summary
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason=(
-    "not yet verified end to end at the first submission (its run did not finish in the "
-    "session); issue 5 stays open until it passes"))
 def test_every_library_explanation_names_the_deciding_feature(pull_training):
     selection = pipeline.select(pull_training.model, task="pull", vlm=None)
     assert len(selection.candidates) >= 5
@@ -336,9 +338,6 @@ def test_every_library_explanation_names_the_deciding_feature(pull_training):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason=(
-    "not yet verified end to end at the first submission (its run did not finish in the "
-    "session); issue 5 stays open until it passes"))
 def test_execute_runs_the_best_candidate_and_moves_on_after_a_failure(pull_training):
     """Execution tries suitable candidates in rank order and stops at the first success."""
     selection = pipeline.select(pull_training.model, task="pull", vlm=None,

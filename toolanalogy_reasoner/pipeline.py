@@ -533,6 +533,8 @@ class Selector:
         self.by_name = {f.name: f for f in self.model.features}
         self.mass_feature = next((f.name for f in self.model.features
                                   if f.causal and f.kind == "physical" and f.unit == "kg"), None)
+        self.mass_lo = (self.by_name[self.mass_feature].working_range or (0.0, 0.0))[0] \
+            if self.mass_feature else 0.0
         self.geometric_causal = [f.name for f in self.model.features
                                  if f.causal and f.kind == "geometric"]
         self.client, self.vlm_skip = _vlm_client(vlm)
@@ -585,27 +587,41 @@ class Selector:
                              "lifted": False, "error": str(exc)}
             seconds["weigh"] = time.perf_counter() - t0
             t0 = time.perf_counter()
+            checked: float | None = mass_json["kg"]
+            if mass_json["lower_bound"] and mass_json["kg"] < self.mass_lo:
+                # A lower bound can show an object is too heavy, never that it is too light:
+                # below the range's low end it proves nothing, so mass stays unchecked.
+                checked = None
             with _reusing_fit(self.classifier, result):
-                result = classify_points(model, cloud, mass=mass_json["kg"],
+                result = classify_points(model, cloud, mass=checked,
                                          camera=obs.camera.position, completed=complete,
                                          method=method, name=name, classifier=self.classifier)
             seconds["classify"] += time.perf_counter() - t0
         suitable, explanation = result.suitable, result.explanation
         deciding, score = result.deciding_feature, float(result.margin)
+        inferred = dict(result.inferred)
         if mass_json is not None and mass_json["lower_bound"]:
             # The weighing could not hold the object steadily (or a joint saturated), so the
-            # torques give a lower bound. It is checked like an estimate (a lower bound above
-            # the range rejects for certain) and the explanation says so. It does not reject
-            # by itself: a failed weighing lift is weak evidence about the task (measured on
-            # held-out sticks that the weighing could not lift and the task could use).
+            # torques give a lower bound. It is checked as "at least" (a lower bound above the
+            # range rejects for certain, one below the range's low end proves nothing) and the
+            # explanation says so. It does not reject by itself: a failed weighing lift is
+            # weak evidence about the task (measured on held-out sticks that the weighing
+            # could not lift and the task could use).
+            inferred[self.mass_feature] = mass_json["kg"]
             if "error" in mass_json:
                 why = "the transferred grasp point is off the object, so it was not lifted"
             elif mass_json["saturated"]:
                 why = "a joint reached its torque limit while lifting it"
             else:
                 why = "the arm could not lift it steadily at the transferred grasp point"
-            explanation += (f"; {self.mass_feature} {mass_json['kg']:.2f} kg is only a lower "
-                            f"bound ({why})")
+            if checked is None:
+                explanation = explanation.replace(
+                    f"{self.mass_feature} (no estimate given)",
+                    f"{self.mass_feature} (the weighing gave only a lower bound, "
+                    f"{mass_json['kg']:.2f} kg: {why})")
+            else:
+                explanation += (f"; {self.mass_feature} {mass_json['kg']:.2f} kg is only a "
+                                f"lower bound ({why})")
         hollow = hollow_fraction(result.fitted_tool, result.transform, obs.points)
         opinion: dict[str, Any] | None = None
         if hollow > HOLLOW_FRACTION and self.geometric_causal:
@@ -637,7 +653,7 @@ class Selector:
                     deciding = self.mass_feature
         return CandidateReport(
             name=name, suitable=suitable, score=score, explanation=explanation,
-            inferred=dict(result.inferred), deciding_feature=deciding, chamfer=result.chamfer,
+            inferred=inferred, deciding_feature=deciding, chamfer=result.chamfer,
             hollow_fraction=hollow, second_opinion=opinion, mass=mass_json,
             keypoints=keypoints, classification=result, observation_seed=int(seed),
             seconds=seconds)
