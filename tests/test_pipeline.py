@@ -192,23 +192,6 @@ def test_a_missing_model_file_names_the_command_that_makes_one(tmp_path):
         pipeline.load_model(tmp_path / "nope.json", task="pull")
 
 
-def test_the_store_key_tracks_only_the_tasks_simulator_sources():
-    pull, reach = pipeline.task_code_version("pull"), pipeline.task_code_version("reach")
-    assert "pull_src=" in pull and "reach_src=" in reach
-    assert pull == pipeline.task_code_version("ToolPull-v0")
-
-
-def test_the_code_fingerprint_ignores_layout_and_docs_but_not_code(tmp_path):
-    def fingerprint(text):
-        path = tmp_path / "m.py"
-        path.write_text(text)
-        return pipeline._code_fingerprint(path)
-
-    base = fingerprint('"""Doc."""\ndef f(x):\n    """Doc."""\n    return x + 1\n')
-    assert fingerprint("def f(x):  # a comment\n\n    return (x +\n            1)\n") == base
-    assert fingerprint("def f(x):\n    return x + 2\n") != base
-
-
 # ----------------------------------------------------------------------------- slow: physics
 @pytest.fixture(scope="module")
 def pull_training():

@@ -49,6 +49,7 @@ from toolanalogy_reasoner.sweeps import (
     result_key,
     run_sweep,
     summarize,
+    task_code_version,
 )
 
 CODE_VERSION = "test-box-rollout-1"
@@ -627,7 +628,7 @@ def test_a_sweep_of_the_real_rollout_is_stored_resumed_and_matches_a_direct_call
     jobs = grid([task], [tool], seeds=range(2))
     store = tmp_path / "real.sqlite"
     first = run_sweep(jobs, store, LocalProcessExecutor(n_workers=2), progress=False)
-    assert first.n_run == 2 and first.code_version == default_code_version()
+    assert first.n_run == 2 and first.code_version == task_code_version(task)
     assert {r.task for r in first.rows} == {envs.TASK_ENV_IDS[task]}
     assert all(r.sim_time > 0 and r.wall_time > 0 for r in first.rows)
     again = run_sweep(jobs, store, SerialExecutor(), progress=False)
@@ -635,3 +636,24 @@ def test_a_sweep_of_the_real_rollout_is_stored_resumed_and_matches_a_direct_call
     direct = envs.rollout(task, tool, seed=0)
     assert (first.rows[0].success, first.rows[0].unstable) == (direct.success, direct.unstable)
     assert first.rows[0].metrics == json.loads(json.dumps(direct.metrics))
+
+
+def test_the_store_key_tracks_only_the_tasks_simulator_sources():
+    pull, reach = task_code_version("pull"), task_code_version("reach")
+    assert "pull_src=" in pull and "reach_src=" in reach and pull != reach
+    assert pull == task_code_version("ToolPull-v0")
+    with pytest.raises(UnknownNameError, match="pull"):
+        task_code_version("pul")
+
+
+def test_the_code_fingerprint_ignores_layout_and_docs_but_not_code(tmp_path):
+    from toolanalogy_reasoner.sweeps.code_version import _code_fingerprint
+
+    def fingerprint(text):
+        path = tmp_path / "m.py"
+        path.write_text(text)
+        return _code_fingerprint(path)
+
+    base = fingerprint('"""Doc."""\ndef f(x):\n    """Doc."""\n    return x + 1\n')
+    assert fingerprint("def f(x):  # a comment\n\n    return (x +\n            1)\n") == base
+    assert fingerprint("def f(x):\n    return x + 2\n") != base

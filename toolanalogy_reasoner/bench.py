@@ -394,7 +394,7 @@ def _sensitivity(task: str, trained: Any, config: BenchConfig, store: Any,
                  executor: Any) -> list[dict[str, Any]]:
     """Per feature: the discovery effect and its spread over bootstrap resamples of the seeds."""
     from toolanalogy_envs.rollout import env_id_for
-    from toolanalogy_reasoner.pipeline import task_code_version
+    from toolanalogy_reasoner.sweeps import task_code_version
 
     model = trained.model
     seeds = [int(s) for s in model.meta.get("seeds", range(config.train_seeds))]
@@ -437,11 +437,11 @@ def _sensitivity(task: str, trained: Any, config: BenchConfig, store: Any,
 def _ground_truth_costs(task: str, gt: Any, store: Any, executor: Any) -> dict[str, float]:
     """Simulation wall time [s] per object, summed over its ground-truth seeds."""
     from toolanalogy_envs import make_tool
-    from toolanalogy_reasoner.ground_truth import simulation_code_version
+    from toolanalogy_reasoner.sweeps import task_code_version
 
     tools = [make_tool(n) for n in gt.objects]
     seeds = sorted({s for o in gt.objects.values() for s in o.seeds})
-    rows = _outcome_rows(gt.env_id, tools, seeds, store, executor, simulation_code_version())
+    rows = _outcome_rows(gt.env_id, tools, seeds, store, executor, task_code_version(gt.env_id))
     return {t.name: float(sum((r.wall_time or 0.0) for r in rows.get(t.content_hash, {})
                               .values())) for t in tools}
 
@@ -646,8 +646,7 @@ def _ablation(task: str, trained: Any, config: BenchConfig, out: pathlib.Path, s
     from toolanalogy_envs.rollout import env_id_for
     from toolanalogy_reasoner.counterfactuals import make_counterfactual
     from toolanalogy_reasoner.ground_truth import SUITABLE_THRESHOLD
-    from toolanalogy_reasoner.pipeline import task_code_version
-    from toolanalogy_reasoner.sweeps import grid, run_sweep
+    from toolanalogy_reasoner.sweeps import grid, run_sweep, task_code_version
 
     model = trained.model
     table = {e.name: e.feature for e in trained.counterfactuals.features}

@@ -6,9 +6,10 @@ least :data:`SUITABLE_THRESHOLD` is labelled ``"suitable"``, any other ``"unsuit
 labels are the reference the reasoner's selection is scored against (the paper's GT-object
 baseline). Labels come only from rollouts: nothing here can set or change one by hand.
 
-Results are keyed in the store by the code version *and* a digest of the simulator's source
-(:func:`simulation_code_version`), so a change to a scene, a skill or the robot models never
-reuses stale outcomes, while a rerun of unchanged code skips every finished rollout.
+Results are keyed in the store by the task's simulator code
+(:func:`toolanalogy_reasoner.sweeps.task_code_version`, the same key scheme as discovery), so a
+change to the task's scene, skill or robot never reuses stale outcomes, while a rerun of
+unchanged code skips every finished rollout.
 
 Example::
 
@@ -24,8 +25,6 @@ or from the shell: ``toolanalogy gt --task pull --seeds 10 --out results``.
 from __future__ import annotations
 
 import dataclasses
-import functools
-import hashlib
 import json
 import math
 import pathlib
@@ -44,7 +43,6 @@ __all__ = [
     "label_for",
     "library_objects",
     "save_ground_truth",
-    "simulation_code_version",
     "task_name",
 ]
 
@@ -85,30 +83,6 @@ def library_objects(task: str) -> list[str]:
     from toolanalogy_envs.objects import tool_names
 
     return tool_names(task=task_name(task), role="library")
-
-
-@functools.lru_cache(maxsize=1)
-def _simulator_digest() -> str:
-    import toolanalogy_envs
-
-    root = pathlib.Path(toolanalogy_envs.__file__).resolve().parent
-    h = hashlib.sha256()
-    for path in sorted(root.rglob("*.py")):
-        h.update(path.relative_to(root).as_posix().encode())
-        h.update(path.read_bytes())
-    return h.hexdigest()[:16]
-
-
-def simulation_code_version() -> str:
-    """The store code version of ground-truth rollouts.
-
-    It is :func:`toolanalogy_reasoner.sweeps.default_code_version` plus a digest of every
-    source file of ``toolanalogy_envs`` (scenes, skills, robots, objects), so results computed
-    with other simulator code are never reused.
-    """
-    from toolanalogy_reasoner.sweeps import default_code_version
-
-    return f"{default_code_version()};sim_src={_simulator_digest()}"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -303,8 +277,8 @@ def ground_truth(
         executor: A sweep executor; default a local process pool over all CPUs.
         progress: Show the sweep runner's progress bar.
         rollout_fn: Rollout function (default ``toolanalogy_envs.rollout``); for tests.
-        code_version: Store code version; default :func:`simulation_code_version` (with the
-            default rollout function).
+        code_version: Store code version; default: the sweep runner's (the task's
+            :func:`~toolanalogy_reasoner.sweeps.task_code_version` for the real rollout).
 
     Returns:
         The :class:`GroundTruth` of the task, with how many rollouts ran and were skipped.
@@ -335,8 +309,6 @@ def ground_truth(
     if not objects:
         raise SweepError(f"the {name} task has no library objects registered")
     seed_list = _seed_list(seeds)
-    if code_version is None and rollout_fn is None:
-        code_version = simulation_code_version()
     tools = [make_tool(o) for o in objects]
     jobs = grid([env_id], tools, seeds=seed_list)
     result = run_sweep(

@@ -50,6 +50,7 @@ from typing import Any
 import numpy as np
 
 from toolanalogy_reasoner.errors import ReasonerError
+from toolanalogy_reasoner.sweeps.code_version import task_code_version
 
 __all__ = [
     "DEFAULT_JOINT_CAP",
@@ -813,96 +814,6 @@ class TrainResult:
     def n_tools(self) -> int:
         """Counterfactual tools simulated (source, sweep, refinement and joint settings)."""
         return 1 + self.counterfactuals.n_tools + len(self.refined) + len(self.joint)
-
-
-def _imported_modules(path: pathlib.Path, package_root: pathlib.Path, package: str) -> set[str]:
-    """Modules of ``package`` one source file imports (module level and inside functions)."""
-    import ast
-
-    rel = path.relative_to(package_root).with_suffix("")
-    parts = [package, *rel.parts]
-    if parts[-1] == "__init__":
-        parts = parts[:-1]
-    here = ".".join(parts[:-1]) if path.name != "__init__.py" else ".".join(parts)
-    out: set[str] = set()
-    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
-        names: list[str] = []
-        if isinstance(node, ast.Import):
-            names = [a.name for a in node.names]
-        elif isinstance(node, ast.ImportFrom):
-            base = node.module or ""
-            if node.level:
-                anchor = here.split(".")[: len(here.split(".")) - node.level + 1]
-                base = ".".join([*anchor, base] if base else anchor)
-            names = [base] + [f"{base}.{a.name}" for a in node.names]
-        out.update(n for n in names if n == package or n.startswith(package + "."))
-    return out
-
-
-def task_code_version(task: str) -> str:
-    """The store code version of a task's rollouts: the code version plus a digest of the
-    simulator source files the task's env can reach.
-
-    Starting from the env's entry-point module (and ``toolanalogy_envs.rollout``), every
-    ``toolanalogy_envs`` module it imports, at module level or inside a function, is followed
-    transitively; the digest covers the code of those files (their syntax trees without
-    docstrings, so reformatting or re-documenting keeps stored results). A change to what the
-    task's scene, skill, robot or the shared bases do therefore retires stored results, while
-    editing another task's files does not. The tool itself needs no file here: its geometry,
-    mass and keypoints are in every key through its content hash.
-    """
-    import hashlib
-
-    import gymnasium as gym
-
-    import toolanalogy_envs
-    from toolanalogy_reasoner.sweeps import default_code_version
-
-    root = pathlib.Path(toolanalogy_envs.__file__).resolve().parent
-    entry = str(gym.spec(_env_id(task)).entry_point).split(":")[0]
-
-    def file_of(module: str) -> pathlib.Path | None:
-        rel = module.split(".")[1:]
-        candidate = root.joinpath(*rel).with_suffix(".py") if rel else root / "__init__.py"
-        if candidate.is_file():
-            return candidate
-        package = root.joinpath(*rel, "__init__.py")
-        return package if package.is_file() else None
-
-    todo = [entry, "toolanalogy_envs.rollout", "toolanalogy_envs"]
-    seen: dict[str, pathlib.Path] = {}
-    while todo:
-        module = todo.pop()
-        path = file_of(module)
-        if path is None or module in seen:
-            continue
-        seen[module] = path
-        todo.extend(_imported_modules(path, root, "toolanalogy_envs") - set(seen))
-    digest = hashlib.sha256()
-    for path in sorted(set(seen.values())):
-        digest.update(path.relative_to(root).as_posix().encode())
-        digest.update(_code_fingerprint(path).encode())
-    return f"{default_code_version()};{_task_name(task)}_src={digest.hexdigest()[:16]}"
-
-
-def _code_fingerprint(path: pathlib.Path) -> str:
-    """The code of a source file without its layout, comments and docstrings.
-
-    The abstract syntax tree (no line numbers) with every docstring removed: reformatting a
-    file or editing its comments and documentation keeps the fingerprint, any change to what
-    the code does changes it.
-    """
-    import ast
-
-    tree = ast.parse(path.read_text(encoding="utf-8"))
-    for node in ast.walk(tree):
-        body = getattr(node, "body", None)
-        if (isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef))
-                and body and isinstance(body[0], ast.Expr)
-                and isinstance(body[0].value, ast.Constant)
-                and isinstance(body[0].value.value, str)):
-            node.body = body[1:] or [ast.Pass()]
-    return ast.dump(tree, include_attributes=False)
 
 
 class _Runner:

@@ -73,14 +73,13 @@ class GTObjectBaseline(Baseline):
     def _rank(self, task: str, candidates: list[Any], source: Any, *, seed: int) -> Ranking:
         from toolanalogy_envs.objects import make_tool, tool_names
         from toolanalogy_envs.rollout import env_id_for
-        from toolanalogy_reasoner.ground_truth import ground_truth, simulation_code_version
+        from toolanalogy_reasoner.ground_truth import ground_truth
         from toolanalogy_reasoner.sweeps import grid, run_sweep
 
         library = set(tool_names(task=task, role="library"))
         in_library = [t for t in candidates if t.name in library
                       and make_tool(t.name).content_hash == t.content_hash]
         others = [t for t in candidates if t not in in_library]
-        code_version = None if self.rollout_fn is not None else simulation_code_version()
         store = self._store()
         rates: dict[str, float] = {}
         per_seed: dict[str, list[bool]] = {}
@@ -88,7 +87,7 @@ class GTObjectBaseline(Baseline):
         if in_library:
             gt = ground_truth(task, seeds=list(self.seeds), objects=[t.name for t in in_library],
                               store=store, executor=self.executor, progress=self.progress,
-                              rollout_fn=self.rollout_fn, code_version=code_version)
+                              rollout_fn=self.rollout_fn)
             for name, truth in gt.objects.items():
                 rates[name] = truth.success_rate
                 per_seed[name] = list(truth.successes)
@@ -96,7 +95,7 @@ class GTObjectBaseline(Baseline):
         if others:
             result = run_sweep(grid([env_id_for(task)], others, seeds=list(self.seeds)), store,
                                self.executor, rollout_fn=self.rollout_fn,
-                               code_version=code_version, progress=self.progress)
+                               progress=self.progress)
             rows: dict[str, list[Any]] = {}
             for row in result.rows:
                 rows.setdefault(row.tool_hash, []).append(row)

@@ -16,6 +16,7 @@ Example::
 Rerunning the same call after a crash, or with more seeds, runs only what is missing.
 """
 
+from toolanalogy_reasoner.sweeps.code_version import default_code_version, task_code_version
 from toolanalogy_reasoner.sweeps.executors import (
     Executor,
     JobOutcome,
@@ -31,7 +32,6 @@ from toolanalogy_reasoner.sweeps.runner import (
     JobFailure,
     SummaryRow,
     SweepResult,
-    default_code_version,
     grid,
     run_sweep,
     summarize,
@@ -64,4 +64,5 @@ __all__ = [
     "result_key",
     "run_sweep",
     "summarize",
+    "task_code_version",
 ]

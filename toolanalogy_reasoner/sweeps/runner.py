@@ -29,6 +29,7 @@ from typing import Any
 from tqdm.auto import tqdm
 
 from toolanalogy_reasoner.errors import JobFailedError, SweepError
+from toolanalogy_reasoner.sweeps.code_version import default_code_version, task_code_version
 from toolanalogy_reasoner.sweeps.executors import (
     Executor,
     JobSpec,
@@ -36,7 +37,6 @@ from toolanalogy_reasoner.sweeps.executors import (
     WorkerContext,
 )
 from toolanalogy_reasoner.sweeps.store import (
-    ROLLOUT_SCHEMA_VERSION,
     ResultRow,
     ResultStore,
     canonical_mass,
@@ -48,7 +48,6 @@ __all__ = [
     "JobFailure",
     "SummaryRow",
     "SweepResult",
-    "default_code_version",
     "grid",
     "run_sweep",
     "summarize",
@@ -141,26 +140,6 @@ def grid(
     ]
 
 
-def default_code_version(rollout_fn: Callable[..., Any] | None = None) -> str:
-    """Return the code version written into every key: what produced the results.
-
-    Args:
-        rollout_fn: The sweep's rollout function; a function other than
-            ``toolanalogy_envs.rollout`` adds its qualified name.
-
-    Returns:
-        E.g. ``"toolanalogy_envs=0.1.0;rollout_schema=1"``.
-    """
-    import toolanalogy_envs
-
-    version = (
-        f"toolanalogy_envs={toolanalogy_envs.__version__};rollout_schema={ROLLOUT_SCHEMA_VERSION}"
-    )
-    if rollout_fn is not None and rollout_fn is not getattr(toolanalogy_envs, "rollout", None):
-        version += f";rollout_fn={rollout_fn.__module__}.{rollout_fn.__qualname__}"
-    return version
-
-
 @dataclass(frozen=True)
 class JobFailure:
     """A job whose rollout raised (or whose worker died); nothing was stored for it.
@@ -233,7 +212,8 @@ class SweepResult:
         n_run: Rollouts run in this call.
         n_skipped: Jobs skipped because the store already had them.
         failures: Jobs whose rollout raised (only when ``on_error="skip"``).
-        code_version: The code version the keys were made with.
+        code_version: The code version the keys were made with (several, joined by ``|``,
+            when the sweep spans tasks with different simulator code).
         elapsed: Wall-clock time of this call [s].
     """
 
@@ -284,6 +264,21 @@ def _canonical_tasks(jobs: Sequence[Job], rollout_fn: Callable[..., Any]) -> lis
     ]
 
 
+def _code_versions(jobs: Sequence[Job], rollout_fn: Callable[..., Any],
+                   code_version: str | None) -> dict[str, str]:
+    """The code version of each task's keys: ``code_version`` when given; else, for
+    ``toolanalogy_envs.rollout``, :func:`task_code_version` of the task (its simulator code);
+    else :func:`default_code_version` of the custom ``rollout_fn``."""
+    import toolanalogy_envs
+
+    tasks = {job.task for job in jobs}
+    if code_version is not None:
+        return dict.fromkeys(tasks, code_version)
+    if rollout_fn is getattr(toolanalogy_envs, "rollout", None):
+        return {task: task_code_version(task) for task in tasks}
+    return dict.fromkeys(tasks, default_code_version(rollout_fn))
+
+
 def run_sweep(
     jobs: Sequence[Job],
     store: ResultStore | str | Path,
@@ -304,7 +299,9 @@ def run_sweep(
         rollout_fn: ``rollout_fn(task, tool, *, seed, mass)`` returning a RolloutResult-like
             object; a module-level function. Default ``toolanalogy_envs.rollout``.
         code_version: Written into every key so results of other code are not reused.
-            Default :func:`default_code_version` of ``rollout_fn``.
+            Default: for ``toolanalogy_envs.rollout``, each task's
+            :func:`task_code_version` (a digest of the simulator code the task reaches); for
+            another ``rollout_fn``, :func:`default_code_version` of it.
         progress: Show a tqdm progress bar on stderr.
         on_error: ``"raise"``: after all other jobs are done and stored, raise
             :class:`JobFailedError` if any rollout raised. ``"skip"``: report them in
@@ -322,15 +319,16 @@ def run_sweep(
         raise SweepError(f"on_error must be 'raise' or 'skip', got {on_error!r}")
     started = time.perf_counter()
     rollout_fn = _default_rollout() if rollout_fn is None else rollout_fn
-    code_version = default_code_version(rollout_fn) if code_version is None else code_version
 
     for job in jobs:
         if not isinstance(job, Job):
             raise SweepError(f"jobs must be Job instances, got {type(job).__name__}")
+    jobs = _canonical_tasks(jobs, rollout_fn)
+    versions = _code_versions(jobs, rollout_fn, code_version)
     by_key: dict[str, Job] = {}
     tools: dict[str, Any] = {}
-    for job in _canonical_tasks(jobs, rollout_fn):
-        by_key.setdefault(job.key(code_version), job)
+    for job in jobs:
+        by_key.setdefault(job.key(versions[job.task]), job)
         tools.setdefault(job.tool.content_hash, job.tool)
 
     with contextlib.ExitStack() as stack:
@@ -371,7 +369,7 @@ def run_sweep(
                         tool_hash=job.tool.content_hash,
                         mass=job.resolved_mass,
                         seed=job.seed,
-                        code_version=code_version,
+                        code_version=versions[job.task],
                         success=bool(outcome.success),
                         unstable=bool(outcome.unstable),
                         sim_time=outcome.sim_time,
@@ -392,7 +390,7 @@ def run_sweep(
         n_run=n_run,
         n_skipped=len(done),
         failures=tuple(failures),
-        code_version=code_version,
+        code_version="|".join(sorted(set(versions.values()))),
         elapsed=time.perf_counter() - started,
     )
     if failures and on_error == "raise":
