@@ -940,14 +940,7 @@ def segmentation_accuracy(tools: Iterable[Tool], **kwargs) -> tuple[float, list[
 
 
 def library_tools(task: str | None = None) -> list[Tool]:
-    """The object library's tools (role ``"library"``), importing its modules if needed."""
-    import importlib
-
+    """The object library's tools (role ``"library"``), optionally of one task."""
     from toolanalogy_envs.objects import make_tool, tool_entries
 
-    for module in ("library_pull", "library_scoop", "library_reach"):
-        try:
-            importlib.import_module(f"toolanalogy_envs.objects.{module}")
-        except ImportError:
-            continue
     return [make_tool(e.name) for e in tool_entries(task=task, role="library")]
