@@ -4,22 +4,35 @@ The paper's five steps, driven through the arm's position actuators with mink IK
 
 1. grasp the tool at its ``grasp`` keypoint (top-down, fingers closing across the handle, or
    across the wall or rim, found from the tool's own surface near the keypoint);
-2. carry it over the bowl;
-3. rotate it so that its ``contact`` keypoint points down into the bowl;
+2. carry it over the bowl, high enough for the whole tool to clear the rim (a cup held by
+   its rim hangs 10 cm below the hand);
+3. rotate it so that its ``contact`` keypoint points down into the bowl, by the dip angle
+   chosen for the tool's shape (below);
 4. dip it until the tool touches candy, then on into the pile (never closer to the bowl than
    ``floor_clearance``);
 5. lift it while rotating it back to horizontal: first turn it towards level while it skims
-   the bowl, so the head gathers candies with its concave side first, then lift it clear of
-   the rim while it turns the rest of the way.
+   the bowl, so the head gathers candies with its concave side (a container: its opening)
+   first, then lift it clear of the rim while it turns the rest of the way.
 
-Every planned pose keeps the tool's mesh and the fingertips out of the bowl's floor and walls
-(a model of the bowl's inside surface), so any tool shape can be run without collisions that
-the plan itself causes.
+The dip angle (grasp->contact below horizontal) is the least steep angle, from 80 degrees
+up to 130, at which the tip gets deepest into the bowl with the whole tool and the hand
+clear of its floor and walls. A spoon reaches the floor at 80 degrees. A container held by
+its rim and tipped 80 degrees lies on its side with its body over the rim; tipped a little
+past vertical its opening faces down and forward into the pile, the way a person scoops with
+a cup, and turning it back to level brings the opening up under the candies. Tall containers
+cannot be dipped at all: the hand, 20 cm wide along the closing direction and gripping the
+rim, meets the bowl first. The choice depends only on the tool's mesh and keypoints, the
+measured grasp and the bowl's shape, never on what the object is.
+
+Every planned pose keeps the tool (its mesh vertices and surface samples), the fingertips and
+the hand out of the bowl's floor and walls (a model of the bowl's inside surface), so any tool
+shape can be run without collisions that the plan itself causes.
 
 After the grasp the skill measures where the tool actually sits in the hand and plans every
-later motion as a tool pose, converted to a TCP pose through that measured grasp. It never
-welds or teleports the tool: slip in the grasp, a tool too heavy for the wrist, a handle too
-thick for the fingers all show up in the physics.
+later motion as a tool pose, converted to a TCP pose through that measured grasp (re-measured
+before the dip and before the scoop; the hand moves smoothly onto the re-planned pose). It
+never welds or teleports the tool: slip in the grasp, a tool too heavy for the wrist, a handle
+too thick for the fingers all show up in the physics.
 """
 
 from __future__ import annotations
@@ -36,6 +49,11 @@ from toolanalogy_envs.skills.pull import handle_axis, tool_surface_points
 __all__ = ["ScoopSkill", "ScoopSkillConfig"]
 
 _MONITOR_EVERY = 4  # physics steps between wrist-load samples
+# [m] the Panda hand's collision box in the TCP frame (x across the palm, y along the finger
+# closing direction, z along the fingers, the TCP 10.3 cm out from the palm)
+_HAND_X = (-0.032, 0.032)
+_HAND_Y = (-0.104, -0.05, 0.0, 0.05, 0.1)
+_HAND_Z = (-0.129, -0.037)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -64,12 +82,22 @@ class ScoopSkillConfig:
     # keeps its widest joint margins on this heading (joint 6 runs out of range when the head
     # points back at the robot)
     carry_height: float = 0.08  # pivot height above the rim while carrying and tipping
+    carry_clearance: float = 0.02  # least gap between the tool (and fingers) and the rim or
+    # the table while carrying and tipping (a cup hangs 10 cm below the hand)
     carry_time: float = 1.1
-    dip_angle: float = np.deg2rad(80.0)  # tool axis below horizontal while dipping
+    dip_angle: float = np.deg2rad(80.0)  # preferred tool axis angle below horizontal while
+    # dipping (grasp->contact); steeper angles are tried if the tool cannot reach the pile
+    max_dip_angle: float = np.deg2rad(130.0)  # steepest dip tried: past 90 degrees the tool's
+    # up side (a container's opening) faces down and forward, its body rising behind the tip
+    dip_angle_step: float = np.deg2rad(5.0)  # spacing of the dip angles tried
+    dip_depth_tolerance: float = 0.001  # tip heights closer than this count as equally deep
+    # (a spoon's tip reaches the floor clearance at every angle from 80 degrees on); of
+    # equally deep angles the least steep is used
     tip_time: float = 1.0
     pivot_from_tip: float = 0.04  # the point the tool turns about, back from the tip
     entry_offset: float = 0.01  # tip entry point short of the bowl centre, against the heading
     # 4. dip
+    replan_time: float = 0.3  # move onto the dip's start pose re-planned on the measured grasp
     dip_speed: float = 0.15  # [m/s] descent speed while searching for candy
     dig_depth: float = 0.05  # extra descent after the first tool-candy contact (floor permitting)
     floor_clearance: float = 0.008  # gap kept between the tool (and fingers) and the bowl
@@ -122,6 +150,7 @@ class ScoopSkill(PandaSkill):
         self._grasp_at_lift: tuple[np.ndarray, np.ndarray] | None = None  # slip reference
         self._points: np.ndarray | None = None
         self._dip_pivot = np.zeros(3)
+        self._dip_angle = self.config.dip_angle  # [rad] chosen for the tool in _carry_and_tip
         self._last_s = 0.0
 
     # ------------------------------------------------------------------ motion primitives
@@ -251,8 +280,10 @@ class ScoopSkill(PandaSkill):
             Metrics: ``phase_reached`` (last completed step), ``grasp_closing_angle``
             [rad] (how far the closing direction, chosen from the local surface, turned from
             across grasp->contact), ``grasped``, ``grip_width_closed`` [m], ``tool_lift``
-            [m] (rise of the tool's centre of mass),
-            ``touched_candy``, ``touch_depth`` [m],
+            [m] (rise of the tool's centre of mass), ``dip_angle`` [rad] (grasp->contact
+            below horizontal while dipping, chosen for the tool's shape; the preferred
+            ``dip_angle`` if the carry was never reached), ``touched_candy``,
+            ``touch_depth`` [m],
             ``max_candies_on_tool``, ``grasp_lost_in`` (the step in which the fingers first
             lost the tool, "" if never), ``grasp_slip_angle`` [rad] (how far the tool turned in
             the hand), ``wrist_peak_torque`` [N m] and ``wrist_saturated_time`` [s] (joints
@@ -264,6 +295,7 @@ class ScoopSkill(PandaSkill):
         self._tool_in_tcp = None
         self._grasp_at_lift = None
         self._points = None
+        self._dip_angle = cfg.dip_angle
         metrics: dict[str, Any] = {"phase_reached": "start", "max_candies_on_tool": 0}
         self.metrics = metrics
         ok = True
@@ -277,6 +309,7 @@ class ScoopSkill(PandaSkill):
         if ok:
             self._phase = "hold"
             ok = self._hold(cfg.hold_time)
+        metrics["dip_angle"] = self._dip_angle  # [rad]
         metrics["grasp_slip_angle"] = self._grasp_slip()  # [rad]
         metrics["ik_failures"] = self.ik_failures
         metrics["wrist_peak_torque"] = self._wrist_peak  # [N m]
@@ -409,8 +442,9 @@ class ScoopSkill(PandaSkill):
         best, best_score = options[0], np.inf
         for rot in options:
             self._tool_in_tcp = (rot.T @ tool_rot, rot.T @ (tool_pos - tcp_pos))
+            self._points = None
             entry = self._entry()
-            high = env.rim_height + cfg.carry_height
+            dip = self._choose_dip_angle()
             score = 0.0
             q = self._q_plan
             above = tcp_pos + [0.0, 0.0, cfg.pregrasp_height - cfg.grasp_offset]
@@ -420,8 +454,9 @@ class ScoopSkill(PandaSkill):
                 score += 10.0 * result.position_error + max(0.0, 0.3 - margin)
                 q = result.q
             q = self._q_plan
-            for beta in (0.0, cfg.dip_angle, cfg.scoop_angle):
-                pivot = self._pivot_for_tip(np.array([entry[0], entry[1], high]), beta)
+            for beta in (0.0, dip, cfg.scoop_angle):
+                pivot = self._pivot_for_tip(entry, beta)
+                pivot[2] = self._carry_pivot_height(pivot[:2], beta)
                 result = self.ik.solve(q, *self._tcp_for(pivot, beta), max_iterations=60)
                 margin = float(np.min(np.minimum(result.q[:7] - lo, hi - result.q[:7])))
                 score += 10.0 * result.position_error + max(0.0, 0.3 - margin)
@@ -429,6 +464,7 @@ class ScoopSkill(PandaSkill):
             if score < best_score:
                 best, best_score = rot, score
         self._tool_in_tcp = None
+        self._points = None
         return best
 
     # Tool poses -> TCP poses ------------------------------------------------------------
@@ -474,14 +510,22 @@ class ScoopSkill(PandaSkill):
     # Keeping clear of the bowl ------------------------------------------------------------
     def _body_points(self) -> np.ndarray:
         """Points (n, 3) in the tool frame that must stay out of the bowl's walls and floor:
-        a sample of the tool's mesh vertices and the fingertips."""
+        a sample of the tool's mesh vertices and of its surface, the fingertips and the
+        corners and edges of the hand (its collision box, 20 cm along the closing direction:
+        for a container held by its rim and tipped over, the hand is what comes closest to the
+        bowl). The surface samples matter for tools made of large flat pieces (a shoe's sole
+        has only its 8 corners as vertices, and its edges can cut through the rim between
+        them)."""
         if self._points is None:
-            verts = np.asarray(self.env.tool.mesh.vertices, dtype=float)
-            step = max(1, len(verts) // 400)
+            surface = tool_surface_points(self.env.tool)  # even samples, then the vertices
+            step = max(1, len(surface) // 800)
+            verts = surface
             rot_ct, pos_ct = self._grasp_frame()
             tips = np.array([[0.0, y, 0.012] for y in (-0.045, 0.045)])  # [m] TCP frame
-            tips_tool = (tips - pos_ct) @ rot_ct  # rot_ct.T @ (p - pos_ct), row-wise
-            self._points = np.vstack([verts[::step], tips_tool])
+            hand = np.array([[x, y, z] for x in _HAND_X for y in _HAND_Y for z in _HAND_Z])
+            robot = np.vstack([tips, hand])
+            robot_tool = (robot - pos_ct) @ rot_ct  # rot_ct.T @ (p - pos_ct), row-wise
+            self._points = np.vstack([verts[::step], robot_tool])
         return self._points
 
     def _surface_height(self, radial: np.ndarray) -> np.ndarray:
@@ -504,23 +548,69 @@ class ScoopSkill(PandaSkill):
         radial = np.linalg.norm(pts[:, :2] - self.env.bowl_position[:2], axis=1)
         return float(np.max(self._surface_height(radial) + clearance - pts[:, 2]))
 
+    def _carry_pivot_height(self, pivot_xy: np.ndarray, beta: float) -> float:
+        """Pivot height [m] for carrying and tipping the tool at angle ``beta`` [rad] with its
+        pivot above ``pivot_xy`` (2,) [m]: ``carry_height`` above the rim, or higher where the
+        tool or the fingertips would otherwise pass less than ``carry_clearance`` above the
+        bowl (taken as solid up to its rim) or the table. A flat spoon clears the rim at the
+        nominal height; an upright cup hangs 10 cm below the hand and is carried higher."""
+        env, cfg = self.env, self.config
+        lay = env.layout
+        pivot_world = np.array([pivot_xy[0], pivot_xy[1], 0.0])
+        tool_pos, tool_rot = self._tool_pose(pivot_world, beta)
+        pts = self._body_points() @ tool_rot.T + tool_pos
+        radial = np.linalg.norm(pts[:, :2] - env.bowl_position[:2], axis=1)
+        over_bowl = radial <= lay.rim_radius + 3 * lay.wall_thickness + 0.03
+        obstacle = np.where(over_bowl, env.rim_height, env.bowl_position[2])
+        needed = float(np.max(obstacle + cfg.carry_clearance - pts[:, 2]))
+        return max(env.rim_height + cfg.carry_height, needed)
+
+    def _choose_dip_angle(self) -> float:
+        """Dip angle [rad]: the least steep of the angles tried (``dip_angle`` up to
+        ``max_dip_angle``) at which the tip gets within ``dip_depth_tolerance`` of the deepest
+        point any of them reaches in the bowl, keeping the whole tool and the fingertips
+        ``floor_clearance`` clear of its floor and walls.
+
+        A spoon's long, thin shape reaches the pile at the preferred 80 degrees. A container
+        held by its rim, tipped that far, lies on its side: its body sticks out behind the
+        tip, over the rim, and holds the opening above the candies. Tipped past vertical, its
+        opening faces down and forward into the pile and the body rises behind the tip, the
+        way a person scoops with a cup. The choice uses only the tool's mesh, its keypoints,
+        the measured grasp and the bowl's shape.
+        """
+        cfg = self.config
+        count = max(0, int(round((cfg.max_dip_angle - cfg.dip_angle) / cfg.dip_angle_step)))
+        betas = cfg.dip_angle + cfg.dip_angle_step * np.arange(count + 1)
+        entry = self._entry()
+        tips = np.empty(len(betas))
+        for i, beta in enumerate(betas):
+            pivot = self._pivot_for_tip(entry, float(beta))
+            bottom = self._lowest_pivot_height(pivot[:2], float(beta), cfg.floor_clearance)
+            tips[i] = bottom - cfg.pivot_from_tip * np.sin(beta)  # [m] tip height there
+        good = np.flatnonzero(tips <= tips.min() + cfg.dip_depth_tolerance)
+        return float(betas[good[0]])
+
     # The steps ------------------------------------------------------------------------------
     def _entry(self) -> np.ndarray:
         return self.env.bowl_position - self.config.entry_offset * self._heading()
 
+    def _carried_pivot(self, beta: float) -> np.ndarray:
+        """Pivot (3,) [m] with the tip over the entry point, the tool at angle ``beta`` [rad],
+        high enough to clear the rim (see :meth:`_carry_pivot_height`)."""
+        pivot = self._pivot_for_tip(self._entry(), beta)
+        pivot[2] = self._carry_pivot_height(pivot[:2], beta)
+        return pivot
+
     def _carry_and_tip(self, metrics: dict[str, Any]) -> bool:
-        env, cfg = self.env, self.config
-        entry = self._entry()
-        high = env.rim_height + cfg.carry_height
-        start = self._pivot_for_tip(np.array([entry[0], entry[1], high]), 0.0)
-        pos, rot = self._tcp_for(start, 0.0)
+        cfg = self.config
+        self._dip_angle = self._choose_dip_angle()
+        pos, rot = self._tcp_for(self._carried_pivot(0.0), 0.0)
         if not self._line(pos, rot, cfg.carry_time):
             return False
 
         def tipping(s: float) -> tuple[np.ndarray, np.ndarray]:
-            beta = _smooth(s) * cfg.dip_angle
-            return self._tcp_for(self._pivot_for_tip(np.array([entry[0], entry[1], high]), beta),
-                                 beta)
+            beta = _smooth(s) * self._dip_angle
+            return self._tcp_for(self._carried_pivot(beta), beta)
 
         if self._follow(tipping, cfg.tip_time) is False:
             return False
@@ -529,9 +619,8 @@ class ScoopSkill(PandaSkill):
     def _dip(self, metrics: dict[str, Any]) -> bool:
         env, cfg = self.env, self.config
         self._measure_grasp()
-        beta = cfg.dip_angle
-        pivot = self._pivot_for_tip(self._entry() + [0.0, 0.0, env.rim_height + cfg.carry_height],
-                                    beta)
+        beta = self._dip_angle
+        pivot = self._carried_pivot(beta)
         bottom = self._lowest_pivot_height(pivot[:2], beta, cfg.floor_clearance)
         top = float(pivot[2])
         travel = max(top - bottom, 1e-3)
@@ -539,6 +628,14 @@ class ScoopSkill(PandaSkill):
         def at_height(z: float) -> tuple[np.ndarray, np.ndarray]:
             return self._tcp_for(np.array([pivot[0], pivot[1], max(z, bottom)]), beta)
 
+        # The tool may have turned a little in the fingers while it was tipped; move the hand
+        # smoothly onto the re-planned pose instead of stepping the wrist targets (a 0.2 rad
+        # step in one 40 ms waypoint drives a wrist joint against its 12 N m limit).
+        result = self.ik.solve(self._q_plan, *at_height(top))
+        self._q_plan = result.q
+        if not self._goto(result.q[:7].copy(), self._q_cmd, cfg.replan_time):
+            return False
+        self._q_cmd = result.q[:7].copy()
         touched = self._follow(lambda s: at_height(top - s * travel), travel / cfg.dip_speed,
                                stop=env.tool_touches_candy)
         if touched is False:
@@ -560,7 +657,7 @@ class ScoopSkill(PandaSkill):
         lift until the tool's lowest point is ``final_clearance`` above the rim."""
         env, cfg = self.env, self.config
         self._measure_grasp()
-        beta0 = cfg.dip_angle
+        beta0 = self._dip_angle
         p0 = self._dip_pivot
         heading = self._heading()
         end_xy = p0[:2] + cfg.scoop_sweep * heading[:2]
