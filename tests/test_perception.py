@@ -183,8 +183,15 @@ def test_library_objects_are_weighed_within_ten_percent(task, name):
 def test_the_hockey_stick_weighs_its_0_33_kg(stick_mass):
     assert stick_mass.lifted and not stick_mass.saturated
     assert stick_mass.kg == pytest.approx(0.33, rel=0.10)
-    # the payload's centre of mass lies along the stick, away from the grasp
-    assert 0.1 < np.linalg.norm(stick_mass.details["com_offset"][:2]) < 0.35
+    # weighed where the view puts its middle: its centre of mass lies within a few cm
+    assert np.linalg.norm(stick_mass.details["com_offset"][:2]) < 0.06
+
+
+def test_held_at_its_grasp_keypoint_the_stick_shows_its_mass_far_from_the_hand():
+    est = estimate_mass("pull", "hockey_stick", seed=0, grasp="keypoint")
+    assert not est.lower_bound and est.kg == pytest.approx(0.33, rel=0.02)
+    assert est.details["attempts"] == [est.details["attempts"][0]]  # one weighing
+    assert 0.1 < np.linalg.norm(est.details["com_offset"][:2]) < 0.35
 
 
 def test_the_estimate_follows_the_simulated_mass_so_it_comes_from_torques(stick_mass):
@@ -194,10 +201,16 @@ def test_the_estimate_follows_the_simulated_mass_so_it_comes_from_torques(stick_
     assert stick_mass.kg - light.kg > 0.1
 
 
-def test_a_too_heavy_object_is_flagged_and_gives_a_lower_bound():
-    est = estimate_mass("pull", "blue_iron_crowbar", seed=0)
+def test_a_heavy_bar_held_at_its_end_gives_only_a_lower_bound():
+    est = estimate_mass("pull", "blue_iron_crowbar", seed=0, grasp="keypoint")
     assert est.lower_bound and not est.lifted
-    assert est.kg < 3.0
+    assert 0.5 < est.kg < 3.0  # its far end rests on the table
+
+
+def test_a_heavy_bar_grasped_near_its_middle_is_weighed_in_full():
+    est = estimate_mass("pull", "blue_iron_crowbar", seed=0)
+    assert not est.lower_bound and est.details["attempts"][0]["grasp"] == "centroid"
+    assert est.kg == pytest.approx(3.0, rel=0.02)
 
 
 def test_an_object_the_gripper_cannot_take_weighs_nothing():
@@ -228,8 +241,77 @@ def test_the_wrench_fit_inverts_the_jacobian_transpose():
     assert residual < 1e-8
 
 
+def _held_out_stick_9():
+    """Tool 9 of tests/test_pipeline.py's held-out draw (rng seed 20260512) and the grasp
+    point the pipeline transferred to it (tool frame): a short-shafted stick that the fingers
+    miss, so it jams against one finger and chatters (it once gave a 'lower bound' of 0.48 kg
+    for its 0.293 kg)."""
+    from toolanalogy_reasoner.editing import edit, features_for
+
+    stick = make_tool("hockey_stick")
+    table = features_for(stick)
+    sliders = {"shaft_length": -0.9211789206266063, "blade_shaft_angle": -0.22396839752687236,
+               "mass": -0.1312085498388278, "blade_length": -0.12892174889491376,
+               "shaft_diameter": 0.4883118380944531}
+    tool = edit(stick, {table[k]: v for k, v in sliders.items()})
+    return tool, np.array([0.0725237714979387, 0.1072271749776866, 0.0034859890379405])
+
+
+@pytest.fixture(scope="module")
+def stick_9():
+    return _held_out_stick_9()
+
+
+def test_a_chattering_grasp_gives_a_bound_below_the_truth_not_above_it(stick_9):
+    tool, grasp_point = stick_9
+    est = estimate_mass("pull", tool, seed=9, grasp_point=grasp_point, grasp="keypoint")
+    assert est.lower_bound and not est.details["quasi_static"]
+    assert est.details["kg_spread"] > 0.1  # [kg] the per-step reading swings
+    assert est.kg <= tool.mass
+
+
+def test_the_same_stick_grasped_where_the_view_says_is_weighed_exactly(stick_9):
+    tool, grasp_point = stick_9
+    est = estimate_mass("pull", tool, seed=9, grasp_point=grasp_point)
+    assert not est.lower_bound and est.details["quasi_static"]
+    assert est.kg == pytest.approx(tool.mass, rel=0.01)
+
+
+@pytest.mark.parametrize(
+    "name", ["walking_cane", "black_iron_crowbar", "curtain_rod", "large_milk_crate",
+             "pull_thick_handle_stick"]
+)
+def test_every_lower_bound_stays_at_or_below_the_true_mass(name):
+    est = estimate_mass("pull", name, seed=0, grasp="keypoint")
+    assert est.lower_bound  # all of these are held badly (or not at all) at their keypoint
+    assert est.kg <= make_tool(name).mass
+    if not (est.details["hung_free"] or est.details["upward_support_only"]):
+        assert est.kg == 0.0  # touching more than the table top: friction may pull it down
+
+
+def test_a_long_cane_is_regrasped_near_its_middle_and_weighed_in_full():
+    from toolanalogy_reasoner.perception.mass import weighing_grasp
+
+    cane = make_tool("walking_cane")
+    point = weighing_grasp(cane, seed=0)
+    assert point is not None
+    assert abs(point[0] - cane.mesh.centroid[0]) < 0.1  # [m] near its middle, not its end
+    assert abs(point[1]) < 0.01  # on the shaft's axis
+    est = estimate_mass("pull", cane, seed=0)
+    assert not est.lower_bound and est.kg == pytest.approx(cane.mass, rel=0.02)
+    np.testing.assert_allclose(est.details["grasp_point"], point)
+
+
+def test_an_object_with_no_graspable_section_falls_back_to_its_keypoint():
+    est = estimate_mass("reach", "step_box", seed=0)
+    assert [a["grasp"] for a in est.details["attempts"]][-1] == "keypoint"
+    assert est.lower_bound
+
+
 def test_bad_mass_requests_fail_clearly():
     with pytest.raises(PerceptionError, match="torque_noise"):
         estimate_mass("pull", "hockey_stick", seed=0, torque_noise=-1.0)
+    with pytest.raises(PerceptionError, match="grasp must be one of"):
+        estimate_mass("pull", "hockey_stick", seed=0, grasp="anywhere")
     with pytest.raises(UnknownNameError):
         estimate_mass("juggle", "hockey_stick", seed=0)

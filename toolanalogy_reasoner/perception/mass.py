@@ -1,51 +1,71 @@
 """Mass from joint torques: lift the object with the Panda and weigh it, as the paper's robot does.
 
-The robot grasps the object at its grasp keypoint and lifts it with the pull skill's own
-grasp-and-lift phase (:class:`toolanalogy_envs.skills.pull.PullSkill`, called, not copied), holds
-it still, and reads its arm joint torques. The object's weight is then recovered from the
-torques alone:
+The robot grasps the object, lifts it with the pull skill's own grasp-and-lift phase
+(:class:`toolanalogy_envs.skills.pull.PullSkill`, called, not copied), holds it, and reads its arm
+joint torques at every physics step (2 ms) of a 0.4 s window. The object's weight is recovered
+from the torques alone:
 
-1. ``tau_meas`` (7,) [N m]: ``data.qfrc_actuator`` on the 7 arm joints, averaged over the hold
-   window. The Panda base routes the gravity compensation of the arm's own links through the
-   actuators (``actgravcomp``, see :mod:`toolanalogy_envs.panda`), so this is the arm's total
-   joint torque, as Franka's torque sensors report it.
+1. ``tau_meas`` (7,) [N m]: ``data.qfrc_actuator`` on the 7 arm joints. The Panda base routes the
+   gravity compensation of the arm's own links through the actuators (``actgravcomp``, see
+   :mod:`toolanalogy_envs.panda`), so this is the arm's total joint torque, as Franka's torque
+   sensors report it.
 2. ``tau_free`` (7,) [N m]: what the *unloaded* arm needs in the same state, by MuJoCo inverse
    dynamics (``mujoco.mj_inverse``) on the robot-only Panda model
-   (:func:`toolanalogy_envs.panda._ik_model`, the same Menagerie MJCF without the scene), at
-   each sample's joint positions, velocities and accelerations (arm and fingers).
+   (:func:`toolanalogy_envs.panda._ik_model`, the same Menagerie MJCF without the scene), at the
+   step's joint positions, velocities and accelerations (arm and fingers).
 3. The payload acts on the hand as an external wrench ``w = (f, m)`` (force [N] and moment
    about the TCP [N m], world frame). The arm must add ``-J^T w`` to hold it, where ``J`` is the
    (6, 7) TCP Jacobian (``mj_jacSite``), so ``tau_meas - tau_free = -J^T w``; ``w`` is its
-   least-squares solution (7 equations, 6 unknowns), and ``mass = -f_z / g``.
+   least-squares solution (7 equations, 6 unknowns), found at every step and averaged.
+4. Momentum balance over the window: the hand and whatever else touches the object hold up
+   ``m (g + a_z)``, where ``a_z`` is the object's mean vertical acceleration over the window
+   (its tracked velocity change divided by the window, at its geometric centre), so
+   ``mass = -mean(f_z) / (g + a_z)``.
+
+Every step is read, not every fifth: a grasp that chatters (an object jammed against one
+finger, swinging at tens of Hz) has a per-step force that swings by more than its weight, and
+sampling it every 10 ms aliased that swing into a wrong mean (held-out stick 9 of the pipeline
+test: 0.48 kg read for 0.293 kg).
 
 The moment gives the horizontal offset of the payload's centre of mass from the TCP,
 ``r = (f x m) / |f|^2`` (reported in ``details``).
 
-Flags. ``saturated``: some arm joint reached 97 % of its torque limit during the window (then the
-actuators cannot show the whole load). ``lifted``: the object hung from the fingers alone (both
-fingers on it, the table not touching it, its lowest point raised by at least 5 mm) during the
-whole window. When the object is not lifted or a joint saturates, part of the weight is carried
-by the table (or not measured) and ``kg`` is a lower bound (``MassEstimate.lower_bound``).
-``details["steady"]`` says whether the object also kept still in the grasp (turned by at most
-3 deg and slid by at most 5 mm over the window); a slowly creeping object is still weighed
-correctly (the motion is quasi-static), a fast-slipping one adds inertial forces.
+Flags. ``saturated``: some arm joint reached 97 % of its torque limit during the window.
+``lifted``: during the whole window the object touched the hand or the fingers and nothing
+else, its lowest point was raised by at least 5 mm, and the reading was quasi-static (mean
+vertical acceleration at most 0.05 g, per-step force spread at most 0.02 kg + 5 %). Otherwise
+``kg`` is a lower bound (``MassEstimate.lower_bound``), and an honest one:
 
-Objects held far from their centre of mass (a 1 m cane grasped 10 cm from its end) turn in the
-pinch grasp until their far end rests on the table: they come back not lifted, with a lower
-bound. Weighing them at a grasp point nearer their middle (``grasp_point``) gives their full
-weight.
+- resting partly on the table top, the object is pushed up by it, never down (the top is
+  horizontal, so its friction is horizontal): the reading is below the weight;
+- touching anything else (the robot's base, a table edge) friction may pull it down, so the
+  reading bounds nothing and ``kg`` is 0 (``details["upward_support_only"]`` False);
+- a bound is lowered by two standard errors of the window mean (a chattering reading), which
+  also covers the simulator's contact bookkeeping under chatter (its per-step contact forces
+  then add up to up to 1 % more than the momentum change the integrator applies).
+
+Grasp (``grasp="centroid"``, the default). Objects held far from their centre of mass (a 1 m
+cane grasped 10 cm from its end) turn in the pinch until their far end rests on the table, and
+come back as lower bounds. So the robot first looks at the object in the weighing scene
+(one close-up depth view, :func:`~toolanalogy_reasoner.perception.observe.observe_env`) and
+grasps it at the seen point nearest the centroid of the seen surface where the cross-section
+fits the fingers (:func:`weighing_grasp`); if that gives no full reading it also weighs at
+the keypoint grasp and returns the better reading (a full one, else the larger bound: both are
+bounds). ``grasp="keypoint"`` weighs at the keypoint grasp only (before 12 Dec 14:30 the only
+behaviour).
 
 Scene. Every task's objects are weighed in one weighing scene, :class:`WeighingEnv`: the Panda
 task base (the table, the robot, the same contact and gripper physics as ToolPull-v0 and
 ToolScoop-v0) with only the object on the table. The reach task's robot is Spot; weighing a
 platform with Spot's arm would need its own grasp controller, so reach objects are weighed by
-the same Panda routine (a platform too heavy for the Panda comes back flagged, with a lower
-bound). The object lies with its grasp keypoint at a spot 0.45 m in front of the robot, turned so
-that its body extends away from the robot; the seed moves that spot by up to 2 cm.
+the same Panda routine (a platform wider than the 8 cm fingers comes back with a lower bound,
+usually 0). The object lies with its weighing grasp at a spot 0.45 m in front of the robot,
+turned so that its body extends away from the robot as seen from the keypoint grasp; the seed
+moves that spot by up to 2 cm.
 
-The grasp keypoint is the tool's own ``grasp`` (given, or transferred by the reasoner: pass a tool
-whose keypoints are the transferred ones, or ``grasp_point``). Nothing of the object's mass is
-read: the simulator uses it, the estimate only sees torques.
+The keypoint grasp is the tool's own ``grasp`` (given, or transferred by the reasoner: pass
+``grasp_point``). Nothing of the object's mass is read: the simulator uses it, the estimate only
+sees torques (and, for the grasp, depth pixels and the object's tracked pose).
 """
 
 from __future__ import annotations
@@ -63,19 +83,35 @@ import mujoco
 from toolanalogy_envs.panda import JOINT_TORQUE_LIMITS, PandaToolEnv, _ik_model
 from toolanalogy_reasoner.perception.observe import PerceptionError
 
-__all__ = ["MassEstimate", "WeighingEnv", "estimate_mass", "payload_wrench"]
+__all__ = ["MassEstimate", "WeighingEnv", "estimate_mass", "payload_wrench", "weighing_grasp"]
 
 GRAVITY = 9.81  # [m/s^2] magnitude; the scenes use MuJoCo's default (0, 0, -9.81)
 _WEIGH_SPOT = (0.45, -0.25)  # [m] nominal world (x, y) of the grasp keypoint
 _WEIGH_JITTER = 0.02  # [m] half-range of the seeded offset of that spot
 _SETTLE = 0.6  # [s] hold before the measurement window
 _WINDOW = 0.4  # [s] measurement window
-_SAMPLE_EVERY = 5  # physics steps between torque samples (10 ms)
 _SATURATION = 0.97  # fraction of a joint's torque limit that counts as saturated
 _MIN_RAISE = 0.005  # [m] the object's lowest point must rise this much to count as lifted
 _MAX_SLIP_ANGLE = 3.0  # [deg] rotation of the object in the hand over the window
 _MAX_SLIP_SHIFT = 0.005  # [m] translation of the object in the hand over the window
-_TASKS = ("pull", "scoop", "reach")
+_MAX_MEAN_ACCEL = 0.05  # mean vertical acceleration of the object over the window, in g,
+# up to which the reading counts as quasi-static
+_MAX_SPREAD_KG = 0.02  # [kg] and
+_MAX_SPREAD = 0.05  # fraction of the estimate: largest standard deviation of the per-step
+# vertical force (in kg) over the window for a quasi-static reading (a chattering grasp is not)
+_BOUND_SIGMAS = 2.0  # standard errors of the window mean a lower bound is lowered by
+_GRASP_MODES = ("centroid", "keypoint")
+_REGRASP_MIN_SHIFT = 0.02  # [m] a view grasp closer than this to the keypoint is not tried
+_MAX_CANDIDATES = 400  # seen points tried as view grasps (every k-th, nearest first)
+_AXIS_RADIUS = 0.05  # [m] neighbourhood giving the local handle direction at a candidate
+_MIN_NEIGHBOURS = 20  # seen points that neighbourhood needs
+_MIN_ELONGATION = 4.0  # variance ratio along / across the handle direction it needs
+_FINGER_HALF_WIDTH = 0.015  # [m] half the fingers' extent along the handle
+_MIN_SLICE_POINTS = 5  # seen points between the fingers it needs
+_MAX_TILT_TABLE = 5.0  # [deg] largest tilt of a table contact's normal from the vertical for
+# which the table can only push the object up (beyond it friction may pull it down)
+_MAX_GRASP_SPAN = 0.06  # [m] widest seen cross-section the 8 cm fingers are sent to
+_MIN_GRASP_HEIGHT = 0.005  # [m] a slice must rise this much above the table
 
 
 @dataclasses.dataclass(frozen=True)
@@ -85,14 +121,21 @@ class MassEstimate:
     Attributes:
         kg: The estimate [kg] (>= 0). A lower bound when ``lower_bound`` is True.
         saturated: An arm joint reached its torque limit while holding the object.
-        lifted: The object hung from the gripper alone, steadily, during the measurement.
-        details: ``wrench`` (6,) [N, N m], ``com_offset`` (3,) [m] of the payload from the TCP
-            (horizontal part), ``tau_measured`` / ``tau_unloaded`` / ``tau_payload`` (7,)
-            [N m], ``torque_ratio`` (7,) peak |torque| / limit, ``residual`` [N m] of the
-            least-squares fit, ``slip_angle`` [deg] and ``slip_shift`` [m] of the object in
-            the hand over the window, ``steady`` (both small), ``raised`` [m] (rise of the
-            object's lowest point), ``n_samples``, ``grasp`` (the pull skill's grasp metrics),
-            ``task``, ``scene``, ``method``, ``seed``.
+        lifted: The object hung from the hand alone, raised and quasi-static, during the
+            whole measurement window (module docstring).
+        details: ``wrench`` (6,) [N, N m] (window mean), ``com_offset`` (3,) [m] of the
+            payload from the TCP (horizontal part), ``torque_ratio`` (7,) peak |torque| /
+            limit, ``residual`` [N m] of the least-squares fit (mean), ``slip_angle`` [deg] and
+            ``slip_shift`` [m] of the object in the hand over the window, ``steady`` (both
+            small), ``hung_free`` (only the hand touched it), ``upward_support_only`` (else
+            only the table top), ``measured_kg`` (the reading before the bound rules),
+            ``static_kg`` (without the acceleration term), ``mean_accel`` [m/s^2],
+            ``kg_spread`` (standard deviation of the per-step reading [kg]),
+            ``quasi_static``, ``raised`` [m] (rise of the object's lowest point),
+            ``n_samples``, ``grasp`` (the pull skill's grasp metrics), ``grasp_point`` (3,)
+            [m] (tool frame, the grasp of this reading), ``attempts`` (every weighing made:
+            grasp label, point, kg, flags or error), ``view_grasp`` (the grasp the view gave,
+            or None), ``grasp_mode``, ``task``, ``scene``, ``method``, ``seed``.
     """
 
     kg: float
@@ -119,13 +162,19 @@ class WeighingEnv(PandaToolEnv):
     Args:
         tool: The object (a Tool, a registered name or a tool file).
         tool_mass: Optional mass override [kg].
+        anchor: A tool-frame point (3,) [m] that sets the yaw instead of ``grasp`` (the body
+            points away from the robot as seen from it); the ``grasp`` keypoint still goes to
+            the spot. :func:`estimate_mass` passes the keypoint grasp, so a weighing at
+            another grasp lays the object out the same way, shifted along itself.
         **kwargs: Other :class:`~toolanalogy_envs.base.ToolEnv` arguments.
     """
 
     task_name: ClassVar[str] = "weigh"
     source_tool: ClassVar[str] = "hockey_stick"
 
-    def __init__(self, tool: Any = None, tool_mass: float | None = None, **kwargs: Any) -> None:
+    def __init__(self, tool: Any = None, tool_mass: float | None = None,
+                 anchor: np.ndarray | None = None, **kwargs: Any) -> None:
+        self.anchor = None if anchor is None else np.asarray(anchor, dtype=float).reshape(3)
         super().__init__(tool=tool, tool_mass=tool_mass, **kwargs)
 
     def tool_held(self) -> bool:
@@ -146,7 +195,8 @@ class WeighingEnv(PandaToolEnv):
     def _reset_task(self) -> None:
         tool = self.tool
         grasp = np.asarray(tool.keypoints["grasp"], dtype=float)
-        body = np.asarray(tool.mesh.centroid, dtype=float) - grasp
+        anchor = grasp if self.anchor is None else self.anchor
+        body = np.asarray(tool.mesh.centroid, dtype=float) - anchor
         yaw = -float(np.arctan2(body[1], body[0])) if np.hypot(body[0], body[1]) > 1e-6 else 0.0
         c, s = np.cos(yaw), np.sin(yaw)
         spot = np.asarray(_WEIGH_SPOT) + self.np_random.uniform(-_WEIGH_JITTER, _WEIGH_JITTER, 2)
@@ -205,6 +255,17 @@ class _UnloadedArm:
         mujoco.mj_inverse(self.model, d)
         return d.qfrc_inverse[:7].copy()
 
+    def payload(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
+                tau: np.ndarray) -> tuple[np.ndarray, float]:
+        """The payload wrench (6,) at the TCP and the fit residual [N m] for measured arm
+        torques ``tau`` (7,) in the state (q, qd, qdd) (see :func:`payload_wrench`)."""
+        tau_payload = tau - self.torques(q, qd, qdd)  # leaves the kinematics of q in data
+        jac = np.zeros((6, self.model.nv))
+        mujoco.mj_jacSite(self.model, self.data, jac[:3], jac[3:], self.model.site("tcp").id)
+        jt = jac[:, :7].T
+        w, *_ = np.linalg.lstsq(jt, -tau_payload, rcond=None)
+        return w, float(np.linalg.norm(jt @ w + tau_payload))
+
 
 def _hand_relative(env: PandaToolEnv) -> tuple[np.ndarray, np.ndarray]:
     """The object's pose in the TCP frame: position (3,) [m] and rotation (3, 3)."""
@@ -220,6 +281,7 @@ def estimate_mass(
     seed: int,
     grasp_point: np.ndarray | None = None,
     torque_noise: float = 0.0,
+    grasp: str = "centroid",
 ) -> MassEstimate:
     """Weigh an object by lifting it with the Panda and reading its joint torques.
 
@@ -229,104 +291,307 @@ def estimate_mass(
         tool: The object: a ``toolanalogy_envs.Tool``, a registered name or a tool file. Its
             mass drives the simulation only.
         seed: Reset seed of the weighing scene (and of the torque noise).
-        grasp_point: Grasp point (3,) [m] in the tool frame, e.g. a transferred keypoint;
-            default the tool's ``grasp`` keypoint.
+        grasp_point: The keypoint grasp (3,) [m] in the tool frame, e.g. a transferred
+            keypoint; default the tool's ``grasp`` keypoint. It sets how the object is laid in
+            the weighing scene and is the fallback weighing grasp.
         torque_noise: Standard deviation of Gaussian noise on each torque sample [N m] (the
             Franka's joint torque sensors are good to a few 0.01 N m).
+        grasp: ``"centroid"`` (default): weigh first at a grasp chosen from a depth view of
+            the object (:func:`weighing_grasp`: the graspable cross-section nearest the
+            centroid of the seen points), then, if that does not give a full reading, at the
+            keypoint grasp, and return the better reading (module docstring).
+            ``"keypoint"``: weigh at the keypoint grasp only (the behaviour before 14:30 on
+            12 Dec).
 
     Returns:
-        The :class:`MassEstimate`.
+        The :class:`MassEstimate`; ``details["attempts"]`` lists every weighing made.
 
     Raises:
-        PerceptionError: On bad arguments or if the simulation becomes unstable.
+        PerceptionError: On bad arguments, or if every weighing became unstable.
         UnknownNameError: On an unknown task or tool name.
     """
     from toolanalogy_envs.base import resolve_tool
+    from toolanalogy_envs.errors import ToolAnalogyError
     from toolanalogy_envs.rollout import TASK_ENV_IDS, env_id_for
-    from toolanalogy_envs.skills.pull import PullSkill
 
     env_id = env_id_for(task)
     task_name = next(n for n, e in TASK_ENV_IDS.items() if e == env_id)
     if torque_noise < 0:
         raise PerceptionError(f"torque_noise must be >= 0 [N m], got {torque_noise}")
+    if grasp not in _GRASP_MODES:
+        raise PerceptionError(f"grasp must be one of {_GRASP_MODES}, got {grasp!r}")
     obj = resolve_tool(tool, WeighingEnv.source_tool)
-    if grasp_point is not None:
-        point = np.asarray(grasp_point, dtype=float).reshape(3)
-        obj = dataclasses.replace(obj, keypoints={**obj.keypoints, "grasp": point})
+    keypoint = np.asarray(obj.keypoints["grasp"] if grasp_point is None else grasp_point,
+                          dtype=float).reshape(3)
+    obj = dataclasses.replace(obj, keypoints={**obj.keypoints, "grasp": keypoint})
+    plan: list[tuple[str, np.ndarray]] = []
+    view_grasp = None
+    if grasp == "centroid":
+        try:
+            view_grasp = weighing_grasp(obj, seed=seed)
+        except PerceptionError:  # not seen from the scene's camera: weigh at the keypoint
+            view_grasp = None
+        if view_grasp is not None and np.linalg.norm(view_grasp - keypoint) > _REGRASP_MIN_SHIFT:
+            plan.append(("centroid", view_grasp))
+    plan.append(("keypoint", keypoint))
+    attempts: list[dict[str, Any]] = []
+    readings: list[MassEstimate] = []
+    error: Exception | None = None
+    for label, point in plan:
+        try:
+            est = _weigh(obj, point, keypoint, seed=seed, torque_noise=torque_noise)
+        except ToolAnalogyError as exc:  # unstable, or the grasp point is off the object
+            attempts.append({"grasp": label, "grasp_point": point, "error": str(exc)})
+            error = exc
+            continue
+        attempts.append({"grasp": label, "grasp_point": point, "kg": est.kg,
+                         "lower_bound": est.lower_bound, "lifted": est.lifted,
+                         "saturated": est.saturated})
+        readings.append(est)
+        if not est.lower_bound:
+            break
+    if not readings:
+        raise error  # type: ignore[misc]  (plan is never empty, so an error was recorded)
+    full = [r for r in readings if not r.lower_bound]
+    best = full[0] if full else max(readings, key=lambda r: r.kg)
+    best.details.update(task=task_name, attempts=attempts, view_grasp=view_grasp,
+                        grasp_mode=grasp)
+    return best
+
+
+def _weigh(obj: Any, point: np.ndarray, anchor: np.ndarray, *, seed: int,
+           torque_noise: float) -> MassEstimate:
+    """One weighing of ``obj`` grasped at ``point`` (tool frame), laid out by ``anchor``."""
+    from toolanalogy_envs.skills.pull import PullSkill
+
+    held = dataclasses.replace(obj, keypoints={**obj.keypoints, "grasp": np.asarray(point)})
     rng = np.random.default_rng(seed)
-    env = WeighingEnv(tool=obj)
+    env = WeighingEnv(tool=held, anchor=anchor)
     try:
         env.reset(seed=seed)
         skill = PullSkill(env)
-        grasp: dict[str, Any] = {"descent_blocked": False}
-        skill.metrics = grasp
+        metrics: dict[str, Any] = {"descent_blocked": False}
+        skill.metrics = metrics
         lowest_rest = float(skill._tool_points_world()[:, 2].min())
-        ok = skill._grasp_and_lift(grasp) and skill.wait(_SETTLE)
+        ok = skill._grasp_and_lift(metrics) and skill.wait(_SETTLE)
         if not ok:
             raise PerceptionError(
                 f"the weighing simulation of {obj.name!r} became unstable (seed {seed}); try "
                 "another seed"
             )
+        m, d = env.model, env.data
         unloaded = _UnloadedArm()
         limits = np.asarray(JOINT_TORQUE_LIMITS)
-        n = max(1, int(round(_WINDOW / (env.model.opt.timestep * _SAMPLE_EVERY))))
-        tau_meas, tau_free, qs, ratios = [], [], [], []
-        held_all = True
+        n = max(1, int(round(_WINDOW / m.opt.timestep)))
         vadr = np.concatenate([env._arm_vadr, _finger_dofs(env)])  # the robot's 9 dofs
+        hand = _hand_geoms(env)
+        centre = np.asarray(obj.mesh.centroid, dtype=float)  # tracked point, tool frame
+        wrenches, ratios, residuals = [], [], []
+        free_all, upward_all = True, True
+        min_cos = float(np.cos(np.radians(_MAX_TILT_TABLE)))
         pose0 = _hand_relative(env)
+        v0 = _point_velocity(env, centre)
         for _ in range(n):
-            if not env.physics_step(_SAMPLE_EVERY):
+            if not env.physics_step(1):
                 raise PerceptionError(f"the weighing simulation of {obj.name!r} became unstable")
-            d = env.data
             q = env.ik_qpos()
             tau = d.qfrc_actuator[env._arm_vadr].copy()
+            ratios.append(np.abs(tau) / limits)
             if torque_noise > 0:
                 tau += rng.normal(0.0, torque_noise, 7)
-            tau_meas.append(tau)
-            tau_free.append(unloaded.torques(q, d.qvel[vadr], d.qacc[vadr]))
-            qs.append(q)
-            ratios.append(np.abs(d.qfrc_actuator[env._arm_vadr]) / limits)
-            held_all &= bool(env.tool_held())
+            w, res = unloaded.payload(q, d.qvel[vadr], d.qacc[vadr], tau)
+            wrenches.append(w)
+            residuals.append(res)
+            free, upward = _contact_state(env, hand, min_cos)
+            free_all &= free
+            upward_all &= upward
+        v1 = _point_velocity(env, centre)
         pose1 = _hand_relative(env)
         raised = float(skill._tool_points_world()[:, 2].min()) - lowest_rest
+        duration = n * m.opt.timestep
     finally:
         env.close()
-    tau_meas_m, tau_free_m = np.mean(tau_meas, axis=0), np.mean(tau_free, axis=0)
-    tau_payload = tau_meas_m - tau_free_m
-    w, residual = payload_wrench(np.mean(qs, axis=0), tau_payload)
+    wrenches_a = np.asarray(wrenches)
+    w = wrenches_a.mean(axis=0)
     force, moment = w[:3], w[3:]
+    # Momentum balance over the window: what the hand and the table together hold up is
+    # m (g + mean vertical acceleration); the table can only push up.
+    accel = float((v1[2] - v0[2]) / duration)
+    support = GRAVITY + accel
+    measured = max(0.0, float(-force[2] / support)) if support > 0.5 * GRAVITY else 0.0
+    # Held, or resting on the table top, the reading bounds the mass from below; touching
+    # anything else, friction may have pulled the object down, so it bounds nothing.
+    kg = measured if (free_all or upward_all) else 0.0
+    fz = -wrenches_a[:, 2] / GRAVITY
+    spread = float(np.std(fz))
+    quasi_static = bool(abs(accel) <= _MAX_MEAN_ACCEL * GRAVITY
+                        and spread <= _MAX_SPREAD_KG + _MAX_SPREAD * measured)
+    lifted = bool(free_all and raised >= _MIN_RAISE and quasi_static)
+    saturated = bool(np.any(np.max(ratios, axis=0) >= _SATURATION))
+    if saturated or not lifted:
+        # A bound, from a reading that may swing (a chattering grasp): two standard errors of
+        # the window mean below it, which also covers the simulator's contact-force
+        # bookkeeping under chatter (measured up to 1 % above the weight).
+        kg = max(0.0, kg - _BOUND_SIGMAS * spread / np.sqrt(n))
     com = np.cross(force, moment) / max(float(force @ force), 1e-12)
     peak = np.max(ratios, axis=0)
     slip_angle = float(np.degrees(np.arccos(np.clip((np.trace(pose0[1].T @ pose1[1]) - 1) / 2,
                                                     -1.0, 1.0))))
     slip_shift = float(np.linalg.norm(pose1[0] - pose0[0]))
-    saturated = bool(np.any(peak >= _SATURATION))
-    lifted = bool(held_all and raised >= _MIN_RAISE)
     steady = bool(slip_angle <= _MAX_SLIP_ANGLE and slip_shift <= _MAX_SLIP_SHIFT)
     return MassEstimate(
-        kg=max(0.0, float(-force[2] / GRAVITY)),
+        kg=kg,
         saturated=saturated,
         lifted=lifted,
         details={
             "wrench": w,
             "com_offset": com,
-            "tau_measured": tau_meas_m,
-            "tau_unloaded": tau_free_m,
-            "tau_payload": tau_payload,
             "torque_ratio": peak,
-            "residual": residual,
+            "residual": float(np.mean(residuals)),
             "slip_angle": slip_angle,
             "slip_shift": slip_shift,
             "steady": steady,
+            "hung_free": bool(free_all),
+            "upward_support_only": bool(upward_all),
+            "measured_kg": measured,
+            "mean_accel": accel,
+            "quasi_static": bool(quasi_static),
+            "static_kg": max(0.0, float(-force[2] / GRAVITY)),
+            "kg_spread": spread,
             "raised": raised,
             "n_samples": n,
-            "grasp": dict(grasp),
-            "task": task_name,
+            "grasp": dict(metrics),
+            "grasp_point": np.asarray(point, dtype=float),
             "scene": "WeighingEnv (Panda)",
             "method": "MuJoCo mj_inverse on the robot-only Panda model (panda._ik_model)",
             "seed": int(seed),
         },
     )
+
+
+def weighing_grasp(tool: Any, *, seed: int, anchor: np.ndarray | None = None) -> np.ndarray | None:
+    """A weighing grasp chosen from one depth view of the object in the weighing scene.
+
+    The object lies in :class:`WeighingEnv` as the keypoint grasp (``anchor``, default the
+    tool's ``grasp``) lays it out; a close-up depth camera on the scene's overview line of
+    sight (:func:`~toolanalogy_reasoner.perception.observe.observe_env`) sees it. The seen
+    points are cut into 1 cm slices along their horizontal principal axis; a slice is
+    graspable when the points in it and its two neighbours span at most 6 cm across the axis
+    (the fingers open to 8 cm) and rise above the table. The grasp is the graspable slice
+    nearest the points' centroid along the axis: across the axis at the middle of the slice's
+    span, at half the slice's top height above the table (a shaft's axis).
+
+    Only the depth pixels decide the point. It is returned in the tool frame (the skill
+    takes tool-frame keypoints), converted with the simulator's pose of the object, a
+    bookkeeping step a real robot, which acts on world points, does not need.
+
+    Args:
+        tool: The object (a Tool, a name or a tool file).
+        seed: Reset seed of the weighing scene.
+        anchor: The keypoint grasp (3,) [m], tool frame, that lays the object out.
+
+    Returns:
+        The grasp (3,) [m] in the tool frame, or None when no slice is graspable.
+    """
+    from toolanalogy_envs.base import resolve_tool
+    from toolanalogy_reasoner.perception.observe import observe_env
+
+    obj = resolve_tool(tool, WeighingEnv.source_tool)
+    if anchor is not None:
+        obj = dataclasses.replace(obj, keypoints={**obj.keypoints, "grasp": np.asarray(anchor)})
+    env = WeighingEnv(tool=obj, render_mode="depth_array", visual_meshes=False)
+    try:
+        env.reset(seed=seed)
+        points, support, camera = observe_env(env)
+        pos, rot = env.tool_pose()
+    finally:
+        env.close()
+    point = _grasp_from_points(points, support, camera)
+    return None if point is None else rot.T @ (point - pos)
+
+
+def _grasp_from_points(points: np.ndarray, support: float,
+                       camera: np.ndarray | None = None) -> np.ndarray | None:
+    """The weighing grasp (3,) [m], world frame, from seen points (n, 3) (see
+    :func:`weighing_grasp`); None when no seen point is graspable.
+
+    Each point stands for the surface patch its pixel covers, which grows with the square of
+    its distance from the camera (3,) [m]; the centroid weighs the points by it, so the near
+    part of a long object does not pull it closer (unweighted without a camera)."""
+    from scipy.spatial import cKDTree
+
+    if len(points) < _MIN_NEIGHBOURS:
+        return None
+    xy = points[:, :2]
+    weight = (np.ones(len(points)) if camera is None
+              else np.sum((points - np.asarray(camera)) ** 2, axis=1))
+    centre = weight @ xy / weight.sum()
+    tree = cKDTree(xy)
+    step = max(1, len(points) // _MAX_CANDIDATES)
+    candidates = np.arange(0, len(points), step)
+    order = candidates[np.argsort(np.linalg.norm(xy[candidates] - centre, axis=1),
+                                  kind="stable")]
+    for i in order:
+        near = np.asarray(tree.query_ball_point(xy[i], _AXIS_RADIUS), dtype=int)
+        if len(near) < _MIN_NEIGHBOURS:
+            continue
+        local = xy[near] - xy[near].mean(axis=0)
+        vals, vecs = np.linalg.eigh(local.T @ local)
+        if vals[1] < _MIN_ELONGATION * max(vals[0], 1e-12):
+            continue  # no clear handle direction here (a plate, a corner)
+        along, across = vecs[:, 1], vecs[:, 0]
+        rel = xy[near] - xy[i]
+        slab = near[np.abs(rel @ along) <= _FINGER_HALF_WIDTH]
+        p = (xy[slab] - xy[i]) @ across
+        if len(slab) < _MIN_SLICE_POINTS or np.ptp(p) > _MAX_GRASP_SPAN:
+            continue
+        top = float(points[slab, 2].max())
+        if top - support < _MIN_GRASP_HEIGHT:
+            continue
+        g = xy[i] + 0.5 * (p.min() + p.max()) * across
+        return np.array([g[0], g[1], support + 0.5 * (top - support)])
+    return None
+
+
+def _hand_geoms(env: PandaToolEnv) -> np.ndarray:
+    """Lookup (ngeom,) of the geoms of the hand and the fingers."""
+    m = env.model
+    bodies = {m.body(name).id for name in ("hand", "left_finger", "right_finger")}
+    return np.array([m.geom_bodyid[g] in bodies for g in range(m.ngeom)])
+
+
+def _contact_state(env: PandaToolEnv, hand: np.ndarray, min_cos: float) -> tuple[bool, bool]:
+    """``(free, upward_only)`` for the object's contacts now.
+
+    ``free``: it touches the hand or the fingers and nothing else. ``upward_only``: whatever
+    else it touches is the table's top, through contacts whose normals lie within
+    ``arccos(min_cos)`` of the vertical, so those can only push it up (the friction of the
+    table top is horizontal); a contact on a side face or an edge, or with any other body
+    (the robot's base, say), may pull it down through friction.
+    """
+    d = env.data
+    if d.ncon == 0:
+        return False, True
+    pairs = d.contact.geom[: d.ncon]
+    t0, t1 = env.is_tool_geom[pairs[:, 0]], env.is_tool_geom[pairs[:, 1]]
+    mine = np.nonzero(t0 ^ t1)[0]
+    other = np.where(t0, pairs[:, 1], pairs[:, 0])[mine]
+    on_hand = hand[other]
+    free = bool(len(other) and on_hand.all())
+    rest = mine[~on_hand]
+    upward = all(
+        pairs[c, 0] == env.table_geom or pairs[c, 1] == env.table_geom for c in rest
+    ) and all(abs(d.contact.frame[c, 2]) >= min_cos for c in rest)
+    return free, bool(upward)
+
+
+def _point_velocity(env: PandaToolEnv, local: np.ndarray) -> np.ndarray:
+    """World velocity (3,) [m/s] of a point fixed in the object (tool frame), as a pose
+    tracker following the object reports it."""
+    d, a = env.data, env._tool_vadr
+    _, rot = env.tool_pose()
+    omega = rot @ d.qvel[a + 3 : a + 6]  # the free joint's angular velocity is in the body frame
+    return d.qvel[a : a + 3] + np.cross(omega, rot @ local)
 
 
 def _finger_dofs(env: PandaToolEnv) -> np.ndarray:

@@ -45,7 +45,7 @@ import mujoco
 
 from toolanalogy_reasoner.errors import ReasonerError
 
-__all__ = ["CameraPose", "Observation", "PerceptionError", "observe_object"]
+__all__ = ["CameraPose", "Observation", "PerceptionError", "observe_env", "observe_object"]
 
 _START_DISTANCE = 0.4  # [m] first close-up distance from the object's centroid
 _MAX_DISTANCE = 6.0  # [m] farthest close-up distance tried
@@ -382,6 +382,35 @@ def observe_object(
         task=task_name,
         n_visible=n_visible,
     )
+
+
+def observe_env(env: Any) -> tuple[np.ndarray, float, np.ndarray]:
+    """One close-up depth view of an env's object in its current state.
+
+    The same auto-framed close-up as :func:`observe_object` (module docstring), for an env
+    that is already built and reset (e.g. the weighing scene of
+    :mod:`~toolanalogy_reasoner.perception.mass`); the physics state is not touched.
+
+    Args:
+        env: An unwrapped ToolEnv (its ``width`` and ``height`` set the image size).
+
+    Returns:
+        ``(points, support_height, camera_position)``: every object pixel back-projected,
+        (n, 3) [m] world frame; the height [m] of the surface the object rests on; and the
+        camera's position (3,) [m].
+
+    Raises:
+        PerceptionError: If the object is not visible.
+    """
+    data = copy.copy(env.data)
+    _clear_view(env, data)
+    shooter = _Shooter(env, data)
+    try:
+        pose, depth, mask = _close_up(env, shooter)
+    finally:
+        shooter.close()
+    points = pose.back_project(depth, mask)
+    return points, _support_height(pose.back_project(depth, ~mask), points), pose.position
 
 
 def _close_up(env: Any, shooter: _Shooter) -> tuple[CameraPose, np.ndarray, np.ndarray]:
