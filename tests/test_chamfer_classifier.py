@@ -276,3 +276,49 @@ def test_an_occlusion_test_that_hides_nothing_changes_nothing(classifier, held_o
     assert plain.sliders == see_all.sliders and plain.chamfer == see_all.chamfer
     with pytest.raises(ClassificationError, match="camera"):
         classifier.fit(cloud, visibility=lambda pts: np.ones(len(pts), dtype=bool))
+
+
+def test_a_blade_longer_than_the_shaft_is_found_with_the_base_pinned_to_the_table(stick,
+                                                                                  features):
+    """PCA takes the longer blade for the shaft; the multi-start must still find the stick.
+
+    A 25 cm shaft with a 35 cm blade at 100 deg (the source: 42 cm and 20 cm). Fitted with
+    the support height under it, each of the four geometric features must come back within
+    one sweep step (0.2 of its slider side), the thin shaft's diameter included.
+    """
+    names = ("shaft_length", "blade_shaft_angle", "blade_length", "shaft_diameter")
+    truth = edit(stick, {features["shaft_length"]: -0.53, features["blade_shaft_angle"]: -0.1,
+                         features["blade_length"]: 0.75, features["shaft_diameter"]: -0.4})
+    ranges = {n: (features[n].lo, features[n].hi) for n in names}
+    clf = ChamferClassifier(stick, features, ranges)
+    rng = np.random.default_rng(7)
+    cloud, pose = _observe(truth, rng)
+    mesh = truth.mesh.copy()
+    mesh.apply_transform(pose)
+    fit = clf.fit(cloud, camera=CAMERA, method="sequential",
+                  support_height=float(mesh.bounds[0, 2]))
+    for name in names:
+        f = features[name]
+        true = f.measure(truth)
+        half = (f.hi - f.source) if true >= f.source else (f.source - f.lo)
+        assert abs(f.measure(fit.tool) - true) <= 0.2 * half, name
+    # The base is where it was told to be: the fitted tool's lowest point on the support.
+    placed = fit.tool.mesh.copy()
+    placed.apply_transform(fit.transform)
+    assert placed.bounds[0, 2] == pytest.approx(mesh.bounds[0, 2], abs=1e-9)
+
+
+def test_decide_on_a_fit_gives_the_same_call_as_classify(classifier, stick, features):
+    truth = edit(stick, {features["shaft_length"]: 0.3})
+    cloud, _ = _observe(truth, np.random.default_rng(3))
+    whole = classifier.classify(cloud, camera=CAMERA, mass=0.4, method="fast")
+    fit = classifier.fit(cloud, camera=CAMERA, method="fast")
+    again = classifier.decide(fit, mass=0.4)
+    assert (again.suitable, again.inferred, again.explanation) == (
+        whole.suitable, whole.inferred, whole.explanation)
+
+
+def test_a_support_height_needs_the_table_top_mode(stick, features):
+    clf = ChamferClassifier(stick, features, RANGES, config=FitConfig(mode="se3"))
+    with pytest.raises(ClassificationError, match="se2z"):
+        clf.fit(np.random.default_rng(0).normal(size=(50, 3)), support_height=0.0)

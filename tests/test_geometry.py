@@ -255,3 +255,20 @@ def test_a_flipped_object_is_aligned_when_flips_are_allowed():
                  tilts=(np.eye(3), flip))
     assert both.chamfer < 0.005 < upright.chamfer
     np.testing.assert_allclose(both.transform, truth, atol=0.01)
+
+
+def test_icp_with_a_pinned_height_solves_yaw_and_xy_only():
+    rng = np.random.default_rng(5)
+    src = rng.uniform([-0.3, -0.05, 0.0], [0.3, 0.05, 0.04], size=(400, 3))
+    truth = np.eye(4)
+    truth[:3, :3] = rotation_z(0.3)
+    truth[:3, 3] = [0.1, -0.2, 0.7]
+    tgt = apply_transform(truth, src)
+    init = np.eye(4)
+    init[:3, :3] = rotation_z(0.2)
+    init[:3, 3] = [0.05, -0.15, 0.0]
+    out = icp(src, tgt, init, mode="se2z", fixed_z=0.7, trim=1.0, max_iterations=60)
+    assert out.transform[2, 3] == pytest.approx(0.7, abs=1e-12)
+    np.testing.assert_allclose(out.transform, truth, atol=1e-3)
+    with pytest.raises(GeometryError, match="se2z"):
+        icp(src, tgt, init, mode="se3", fixed_z=0.7)

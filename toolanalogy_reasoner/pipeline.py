@@ -50,6 +50,7 @@ from typing import Any
 import numpy as np
 
 from toolanalogy_reasoner.errors import ReasonerError
+from toolanalogy_reasoner.ranking import rank_candidates
 from toolanalogy_reasoner.sweeps.code_version import task_code_version
 
 __all__ = [
@@ -300,6 +301,8 @@ def classify_points(
     method: str = "sequential",
     name: str | None = None,
     classifier: Any = None,
+    support_height: float | None = None,
+    visibility: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> Any:
     """Classify one observed point cloud against a causal model.
 
@@ -313,6 +316,13 @@ def classify_points(
         name: The object's name, carried into the result.
         classifier: A prepared :class:`~toolanalogy_reasoner.classify.ChamferClassifier` to
             reuse (its lattice is built once); default one built from ``model``.
+        support_height: Height [m] of the surface the object rests on (an
+            :class:`Observation`'s ``support_height``): the fitted tool's lowest point is
+            pinned to it. None: the vertical offset is fitted.
+        visibility: Occlusion test against the observed depth image (a
+            :class:`~toolanalogy_reasoner.geometry.DepthVisibility`), so model surface hidden
+            behind another part or object is not counted as missing; None: back-face culling
+            only.
 
     Returns:
         The :class:`~toolanalogy_reasoner.classify.Classification`.
@@ -327,27 +337,8 @@ def classify_points(
     if classifier is None:
         classifier = _classifier_for(load_model(model))
     return classifier.classify(cloud, mass=mass, camera=camera, completed=completed,
-                               method=method, name=name)
-
-
-@contextlib.contextmanager
-def _reusing_fit(classifier: Any, done: Any) -> Any:
-    """Let ``classifier.classify`` decide again on a fit it already made (no second search).
-
-    The weighing needs the transferred grasp point, which needs the fit, and the decision
-    needs the mass: so the pipeline fits once, weighs, then decides with the mass. Until the
-    classifier exposes its decision step, its ``fit`` is shadowed for one call by the earlier
-    fit's result (the fit is deterministic, so a refit would return the same).
-    """
-    from toolanalogy_reasoner.classify.chamfer import FitResult
-
-    cached = FitResult(dict(done.sliders), done.fitted_tool, done.transform, done.chamfer,
-                       0.0, 0, 0, done.method)
-    classifier.fit = lambda *args, **kwargs: cached
-    try:
-        yield
-    finally:
-        del classifier.fit
+                               method=method, name=name, support_height=support_height,
+                               visibility=visibility)
 
 
 def hollow_fraction(fitted_tool: Any, transform: np.ndarray, points: np.ndarray, *,
@@ -555,6 +546,7 @@ class Selector:
         """
         from toolanalogy_envs import make_tool
         from toolanalogy_envs.errors import ToolAnalogyError
+        from toolanalogy_reasoner.classify.chamfer import FitResult
         from toolanalogy_reasoner.perception import (
             complete_symmetric,
             estimate_mass,
@@ -570,8 +562,13 @@ class Selector:
         cloud = complete_symmetric(obs).points if complete else obs.points
         seconds["observe"] = time.perf_counter() - t0
         t0 = time.perf_counter()
+        # Back-face culling only, no depth-image occlusion test (visibility=...): with one,
+        # measured on the held-out sticks at 15:03 UTC, two blade lengths behind a thick shaft
+        # came out right but a 4 cm blade's angle came out 12 sweep steps off (a depth test
+        # lets model surface behind what the camera saw go uncounted; not yet analysed).
         result = classify_points(model, cloud, camera=obs.camera.position, completed=complete,
-                                 method=method, name=name, classifier=self.classifier)
+                                 method=method, name=name, classifier=self.classifier,
+                                 support_height=obs.support_height)
         keypoints = _transfer(result.fitted_tool, result.transform, obs.points)
         seconds["classify"] = time.perf_counter() - t0
         mass_json = None
@@ -593,10 +590,9 @@ class Selector:
                 # A lower bound can show an object is too heavy, never that it is too light:
                 # below the range's low end it proves nothing, so mass stays unchecked.
                 checked = None
-            with _reusing_fit(self.classifier, result):
-                result = classify_points(model, cloud, mass=checked,
-                                         camera=obs.camera.position, completed=complete,
-                                         method=method, name=name, classifier=self.classifier)
+            fit = FitResult(dict(result.sliders), result.fitted_tool, result.transform,
+                            result.chamfer, result.seconds, 0, 0, result.method)
+            result = self.classifier.decide(fit, mass=checked, name=name)
             seconds["classify"] += time.perf_counter() - t0
         suitable, explanation = result.suitable, result.explanation
         deciding, score = result.deciding_feature, float(result.margin)
@@ -721,13 +717,9 @@ def select(
     if selector.vlm_skip is not None and any(r.second_opinion for r in reports):
         notes.append(f"VLM second opinion skipped for hollow-looking objects: "
                      f"{selector.vlm_skip}")
-    ranked = sorted(reports, key=lambda r: (not r.suitable, -_rank_score(r.score), r.name))
+    ranked = rank_candidates(reports)
     return Selection(task=selector.task, source_tool=selector.model.source_tool,
                      candidates=tuple(ranked), notes=tuple(notes))
-
-
-def _rank_score(score: float) -> float:
-    return score if math.isfinite(score) else 1e9
 
 
 def execute(

@@ -16,11 +16,23 @@ Fitting, step by step
    mode (yaw about the vertical and a translation).
 2. **Search over sliders**, with two optimisers sharing one objective:
 
-   * ``method="sequential"``: the paper's procedure, our reference. For each causal feature in
-     turn its slider is sampled on a uniform grid (``grid_values``, 11 by default); each
-     candidate is edited, sampled, re-aligned with a few ICP iterations and scored, and the
-     best value is kept before moving to the next feature. The whole sweep runs twice
-     (``passes``).
+   * ``method="sequential"``: the paper's procedure, our reference, with a better start and
+     a continuous finish. (a) Multi-start: the source and every node of a coarse slider
+     lattice (bin centres, ``start_levels`` per slider, built once per classifier) are
+     aligned on their own, and the best node starts the search; from the source alone, an
+     object whose blade is longer than its shaft gets the source's shaft laid along its
+     blade (PCA's major axis), and the grid search then ends at a range bound (measured: the
+     gross misfits of the held-out sticks, angle at its end and diameter 8-15 steps off, all
+     had this; their true sliders scored 3 mm against 16-20 mm for the fit). (b) The paper's
+     grid: for each causal feature in turn its slider is sampled on a uniform grid
+     (``grid_values``, 11 by default); each candidate is edited, sampled, re-aligned with a
+     few ICP iterations (from the old pose and from the centroid-matched one, the better) and
+     scored, and the best value is kept before moving to the next feature; the whole sweep
+     runs twice (``passes``). (c) A continuous refinement (``refine_steps``: coordinate
+     steps with parabolic interpolation and Hooke-Jeeves pattern moves, the step halving),
+     run from the grid's result and from the start itself; the lower cost wins. The grid's
+     spacing is one discovery sweep step, so without (c) a value is only known to half a
+     step.
    * ``method="fast"``: the same kind of search on a *precomputed lattice*. The joint grid of
      the causal sliders (at most ``lattice_cap`` nodes, 13 levels per slider for two
      sliders) is edited, sampled and indexed once per classifier
@@ -64,6 +76,14 @@ where ``o`` runs over the observed points and ``v`` over the model points that c
   carries the fit, and the reverse term only keeps the model from growing beyond the object.
 * **completed cloud** (``completed=True``, e.g. after the perception module's symmetry-based
   completion): all model points and ``w = 1``, the paper's Chamfer distance unchanged.
+
+Two more choices make few-millimetre differences visible. Each observed point is scored by
+its distance to the model's *surface* (each model sample taken as a disc of the area it stands
+for, ``FitConfig.surfels``), not to the nearest of 1500 samples about 1 cm apart, whose spacing
+would otherwise put a floor of ~4 mm under every cost. And with a known support height
+(``fit(..., support_height=z)``, the table or floor under the object) each candidate's lowest
+point is pinned to it: a free vertical offset lets a thinner shaft raised up, or a lower box
+sunk in, fit a single view almost as well (measured: reach boxes came out 3-7 cm too low).
 
 The reverse term matters: with the forward term alone, any model larger than the object fits
 perfectly, so lengths could not be inferred.
@@ -168,6 +188,31 @@ class FitConfig:
         metric: ICP metric, ``"plane"`` (point-to-plane, converges in a few steps) or
             ``"point"``.
         point_weight: Weight of the point-to-point term in point-to-plane ICP.
+        start_levels: Levels per slider of the multi-start lattice: slider settings at the
+            centres of equal bins of [-1, 1] (-2/3, 0, 2/3 for 3), built once per classifier.
+            Each node (and the source) gets its own PCA + ICP alignment, so an object whose
+            parts line up differently from the source's (a blade longer than the shaft, which
+            PCA then takes for the shaft) still gets a start in the right basin. 0: the source
+            only (the paper's plain sequential search).
+        start_cap: Most multi-start nodes (fewer levels per slider when there are many).
+        start_keep: Best starts the sequential search is run from; the best result wins.
+        refine_steps: Slider steps of the final continuous refinement (a coordinate search
+            with parabolic interpolation, halving the step), after the grid search; empty for
+            none. The grid's own spacing (0.2 of a slider for 11 values) is one step of the
+            discovery sweep, so without it a value is only known to half a sweep step.
+        refine_icp_iterations: ICP iterations per candidate of the continuous refinement.
+        start_step: First slider step of the refinement run straight from the best start
+            (a start is up to half a node spacing, 1/3 of a slider, from the object).
+        refine_sweeps: Most sweeps over the sliders per refinement step (each followed by
+            pattern moves along the sweep's net move, at most as many); a step ends early
+            once a sweep improves nothing.
+        surfels: Score each observed point by its distance to the model's surface, each
+            model sample taken as a disc of the surface it stands for (see
+            :func:`~toolanalogy_reasoner.geometry.icp`'s ``surfel_radius``), not to the
+            nearest sample: a 1500-point model of a 60 cm stick has samples about 1 cm apart,
+            and that spacing, not the fit, would dominate the cost.
+        fast_refine_steps: The same refinement for the fast optimiser (live edits cost time,
+            so it takes fewer steps).
         seed: Seed of every Generator the fit uses (subsampling and surface sampling).
     """
 
@@ -201,6 +246,15 @@ class FitConfig:
     trim: float = 1.0
     metric: str = "plane"
     point_weight: float = 0.1
+    start_levels: int = 3
+    start_cap: int = 81
+    start_keep: int = 1
+    refine_steps: tuple[float, ...] = (0.1, 0.05, 0.025)
+    refine_icp_iterations: int = 4
+    refine_sweeps: int = 8
+    start_step: float = 0.2
+    fast_refine_steps: tuple[float, ...] = (0.1, 0.04)
+    surfels: bool = True
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -220,6 +274,14 @@ class FitConfig:
                                       f"{self.reverse_weight}")
         if not 0.0 < self.trim <= 1.0:
             raise ClassificationError(f"FitConfig.trim must be in (0, 1], got {self.trim}")
+        if self.start_levels < 0 or self.start_keep < 1 or self.start_cap < 1:
+            raise ClassificationError("FitConfig.start_levels must be >= 0 and start_keep, "
+                                      "start_cap >= 1")
+        for name in ("refine_steps", "fast_refine_steps"):
+            steps = tuple(getattr(self, name))
+            if any(not (0.0 < float(h) <= 1.0) for h in steps):
+                raise ClassificationError(f"FitConfig.{name} must be slider steps in (0, 1], "
+                                          f"got {steps}")
 
 
 # ----------------------------------------------------------------------------- results
@@ -374,6 +436,12 @@ class _Candidate:
     normals: np.ndarray
     tree: cKDTree
     centroid: np.ndarray
+    vertices: np.ndarray  # (v, 3) the mesh's vertices, for its lowest point under a tilt
+    radius: float  # [m] radius of the disc of surface each sample stands for
+
+    def lowest(self, rot: np.ndarray) -> float:
+        """Height [m] of the lowest vertex after the rotation (3, 3), above the origin."""
+        return float((self.vertices @ np.asarray(rot)[2]).min())
 
 
 class _Problem:
@@ -394,7 +462,24 @@ class _Problem:
         self.reverse = config.reverse_weight if (camera is None and not completed) else 1.0
         self.config = config
         self.evaluations = 0
+        self.edits = 0
         self.trace: list[tuple[tuple[float, ...], float]] | None = None  # for debugging
+        self.support: float | None = None  # [m] height of the surface the object rests on
+        self.cache: dict[tuple[float, ...], _Candidate | None] = {}  # live edits of this fit
+
+    def surfel(self, cand: _Candidate) -> float | None:
+        """The candidate's surfel radius [m] when the config scores against discs, else None."""
+        return cand.radius if self.config.surfels else None
+
+    def pin(self, cand: _Candidate) -> Callable[[np.ndarray], float] | None:
+        """The z translation that puts the candidate's lowest point on the support, or None.
+
+        A function of the (fixed) tilt, as :func:`~toolanalogy_reasoner.geometry.icp` takes it.
+        """
+        if self.support is None:
+            return None
+        support = float(self.support)
+        return lambda rot: support - cand.lowest(rot)
 
     def evaluate(self, cand: _Candidate, init: np.ndarray, iterations: int,
                  ) -> tuple[float, np.ndarray]:
@@ -406,10 +491,24 @@ class _Problem:
                      source_normals=cand.normals, camera=self.camera, source_tree=cand.tree,
                      target_tree=self.tree, evaluate_final=False, metric=self.config.metric,
                      point_weight=self.config.point_weight,
-                     reverse_points=self.config.reverse_points, visibility=self.visibility)
+                     reverse_points=self.config.reverse_points, visibility=self.visibility,
+                     fixed_z=self.pin(cand), surfel_radius=self.surfel(cand))
         if self.trace is not None:
             self.trace.append((cand.sliders, result.chamfer))
         return result.chamfer, result.transform
+
+    def evaluate_edit(self, cand: _Candidate, old: _Candidate, transform: np.ndarray,
+                      iterations: int) -> tuple[float, np.ndarray]:
+        """Re-align an edit of ``old`` (fitted at ``transform``) from two starts; the better.
+
+        An edit moves some parts in the tool frame and leaves others (a longer blade leaves
+        the shaft where it was; a longer shaft moves the blade). Neither keeping the pose nor
+        keeping the centroid suits every edit, and a few ICP steps from the wrong one can
+        leave a correct candidate looking worse than it is, so both are tried.
+        """
+        kept = self.evaluate(cand, transform, iterations)
+        moved = self.evaluate(cand, _shifted(transform, old, cand), iterations)
+        return kept if kept[0] <= moved[0] else moved
 
     def final_cost(self, tool: Any, transform: np.ndarray) -> float:
         """The objective at ``transform`` with ``final_points`` on both sides."""
@@ -561,6 +660,7 @@ class ChamferClassifier:
         self._lattice: dict[tuple[int, ...], _Candidate | None] | None = None
         self._levels: np.ndarray | None = None
         self._trace: list | None = None
+        self._starts: list[_Candidate] | None = None
         self.prepare_seconds = 0.0
 
     # ------------------------------------------------------------------ construction helpers
@@ -620,7 +720,9 @@ class ChamferClassifier:
             tool = self.source_tool
         pts, nrm = sample_surface(tool.mesh, self.config.model_points,
                                   np.random.default_rng(self.config.seed))
-        return _Candidate(sliders, tool, pts, nrm, cKDTree(pts), pts.mean(axis=0))
+        radius = math.sqrt(float(tool.mesh.area) / (math.pi * len(pts)))
+        return _Candidate(sliders, tool, pts, nrm, cKDTree(pts), pts.mean(axis=0),
+                          np.asarray(tool.mesh.vertices, dtype=np.float64), radius)
 
     def lattice_levels(self) -> np.ndarray:
         """Slider levels (L,) per feature of the fast optimiser's lattice (L^k <= cap)."""
@@ -632,7 +734,8 @@ class ChamferClassifier:
         return np.linspace(-1.0, 1.0, levels)
 
     def prepare(self) -> float:
-        """Build the fast optimiser's lattice (once per classifier); its wall time [s].
+        """Build the fast optimiser's lattice and the multi-start nodes (once per classifier);
+        the wall time [s].
 
         Each node is the source tool edited to one combination of lattice sliders, sampled and
         indexed. Nodes the editor refuses are skipped during the search.
@@ -640,6 +743,7 @@ class ChamferClassifier:
         if self._lattice is not None:
             return self.prepare_seconds
         start = time.perf_counter()
+        self.start_nodes()
         self._levels = self.lattice_levels()
         k = len(self.fit_features)
         lattice: dict[tuple[int, ...], _Candidate | None] = {}
@@ -652,7 +756,8 @@ class ChamferClassifier:
     # ------------------------------------------------------------------ fitting
     def fit(self, points: np.ndarray, *, camera: Sequence[float] | None = None,
             completed: bool = False, method: str = "fast",
-            visibility: Callable[[np.ndarray], np.ndarray] | None = None) -> FitResult:
+            visibility: Callable[[np.ndarray], np.ndarray] | None = None,
+            support_height: float | None = None) -> FitResult:
         """Fit the sliders of :attr:`fit_features` to an observed cloud.
 
         Args:
@@ -669,6 +774,14 @@ class ChamferClassifier:
                 itself or behind other objects, such as a shelf in front of a box) are left out
                 of the model-to-observation term, so an occluded part is not mistaken for a
                 missing one. Its ``position`` serves as ``camera`` when none is given.
+            support_height: Height [m] of the surface the object rests on (the table or the
+                floor under it, e.g. ``Observation.support_height``), in the cloud's frame;
+                ``"se2z"`` mode only. Each candidate's lowest point is then pinned to it (the
+                object lies on it), leaving the yaw and the horizontal position to the
+                alignment: the height of what the camera sees above the support then measures
+                a part's thickness or height, which a free vertical offset would absorb (a
+                thinner shaft lifted up fits a single view's arc almost as well). None: the
+                vertical offset is fitted too.
 
         Raises:
             GeometryError: An empty cloud, non-finite points or a bad shape.
@@ -688,11 +801,22 @@ class ChamferClassifier:
             cam = np.asarray(camera, dtype=np.float64).reshape(-1)
             if cam.shape != (3,) or not np.isfinite(cam).all():
                 raise GeometryError(f"camera must be a finite position (3,) [m], got {camera!r}")
+        if support_height is not None:
+            support_height = float(support_height)
+            if not math.isfinite(support_height):
+                raise GeometryError(f"support_height must be a finite height [m], got "
+                                    f"{support_height}")
+            if self.config.mode != "se2z":
+                raise ClassificationError("support_height pins a table-top object's base; it "
+                                          "needs FitConfig(mode='se2z')")
         if method == "fast":
             self.prepare()
+        else:
+            self.start_nodes()
         start = time.perf_counter()
         problem = _Problem(cloud, cam, completed, self.config, visibility)
         problem.trace = self._trace
+        problem.support = support_height
         if method == "fast":
             best, transform, edits = self._search_fast(problem)
         else:
@@ -722,18 +846,68 @@ class ChamferClassifier:
                        source_tree=source.tree, target_tree=problem.tree,
                        metric=self.config.metric, point_weight=self.config.point_weight,
                        reverse_points=reverse, evaluate_final=final,
-                       visibility=problem.visibility)
+                       visibility=problem.visibility, fixed_z=problem.pin(source),
+                       surfel_radius=problem.surfel(source))
         problem.evaluations += 1
         return result.chamfer, result.transform
 
-    def _search_sequential(self, problem: _Problem) -> tuple[_Candidate, np.ndarray, int]:
-        cfg = self.config
+    def _live(self, problem: _Problem, sliders: Sequence[float]) -> _Candidate | None:
+        """A live edit, cached for the rest of the fit (searches revisit settings)."""
+        key = tuple(round(float(np.clip(v, -1.0, 1.0)), 9) for v in sliders)
+        if key not in problem.cache:
+            problem.cache[key] = self._candidate(key)
+            problem.edits += 1
+        return problem.cache[key]
+
+    def start_nodes(self) -> list[_Candidate]:
+        """The multi-start candidates (built once per classifier): the source tool first, then
+        the nodes of a coarse lattice at bin centres of each slider's range (``start_levels``
+        per slider, at most ``start_cap`` nodes); nodes the editor refuses are left out."""
+        if self._starts is not None:
+            return self._starts
         k = len(self.fit_features)
         source = self._candidate((0.0,) * k)
         assert source is not None
-        edits = 1 if k else 0
-        best_cost, best_t = self._initial(problem, source)
-        best = source
+        nodes = [source]
+        per_axis = 0
+        if k and self.config.start_levels > 1:
+            per_axis = min(self.config.start_levels,
+                           int(math.floor(self.config.start_cap ** (1.0 / k) + 1e-9)))
+        if per_axis > 1:
+            levels = [-1.0 + (2 * i + 1) / per_axis for i in range(per_axis)]
+            for sliders in itertools.product(levels, repeat=k):
+                if all(abs(v) < 1e-9 for v in sliders):
+                    continue  # the source, already first
+                cand = self._candidate(sliders)
+                if cand is not None:
+                    nodes.append(cand)
+        self._starts = nodes
+        return nodes
+
+    def _multistart(self, problem: _Problem, nodes: Sequence[_Candidate]
+                    ) -> list[tuple[float, _Candidate, np.ndarray]]:
+        """Align every node on its own (PCA + a few ICP steps on the coarse points), re-score
+        the best few on the search points; ``(cost, node, pose)`` best first."""
+        cfg = self.config
+        coarse = []
+        for order, cand in enumerate(nodes):
+            cost, pose = self._initial(problem, cand, cfg.coarse_icp_iterations,
+                                       starts=cfg.coarse_starts, final=False, coarse=True)
+            coarse.append((cost, order, cand, pose))
+        coarse.sort(key=lambda item: (item[0], item[1]))
+        out = []
+        for _, order, cand, pose in coarse[:max(1, cfg.start_keep + 1)]:
+            cost, pose = problem.evaluate(cand, pose, cfg.initial_icp_iterations)
+            out.append((cost, order, cand, pose))
+        out.sort(key=lambda item: (item[0], item[1]))
+        return [(c, cand, pose) for c, _, cand, pose in out]
+
+    def _grid_passes(self, problem: _Problem, best: _Candidate, best_cost: float,
+                     best_t: np.ndarray) -> tuple[float, _Candidate, np.ndarray]:
+        """The paper's sequential search: per feature a uniform grid over the whole slider
+        range, keeping the best value before moving on; ``passes`` sweeps."""
+        cfg = self.config
+        k = len(self.fit_features)
         grid = np.linspace(-1.0, 1.0, cfg.grid_values)
         for _ in range(cfg.passes if k else 0):
             for j in range(k):
@@ -743,16 +917,99 @@ class ChamferClassifier:
                     if abs(sliders[j] - value) < 1e-12:
                         continue  # the saved best cloud: already scored
                     sliders[j] = float(value)
-                    cand = self._candidate(sliders)
-                    edits += 1
+                    cand = self._live(problem, sliders)
                     if cand is None:
                         continue
-                    cost, pose = problem.evaluate(cand, _shifted(best_t, best, cand),
-                                                  cfg.candidate_icp_iterations)
+                    cost, pose = problem.evaluate_edit(cand, best, best_t,
+                                                       cfg.candidate_icp_iterations)
                     if cost < line_best[0]:
                         line_best = (cost, cand, pose)
                 best_cost, best, best_t = line_best
-        return best, best_t, edits
+        return best_cost, best, best_t
+
+    def _refine(self, problem: _Problem, best: _Candidate, best_cost: float,
+                best_t: np.ndarray, steps: Sequence[float]
+                ) -> tuple[float, _Candidate, np.ndarray]:
+        """Continuous refinement: a coordinate search with a parabola through each slider's
+        three points (the best and one step either side), the step halving through ``steps``.
+
+        Every candidate is a live edit re-aligned from the best pose, so the sliders end at
+        sub-grid values.
+        """
+        cfg = self.config
+        k = len(self.fit_features)
+
+        def score(sliders: Sequence[float]) -> tuple[float, _Candidate | None, np.ndarray]:
+            cand = self._live(problem, sliders)
+            if cand is None:
+                return math.inf, None, best_t
+            cost, pose = problem.evaluate_edit(cand, best, best_t, cfg.refine_icp_iterations)
+            return cost, cand, pose
+
+        for h in steps if k else ():
+            for _ in range(cfg.refine_sweeps):
+                base, base_cost = best.sliders, best_cost
+                for j in range(k):
+                    centre = best.sliders[j]
+                    trial: dict[float, tuple[float, _Candidate | None, np.ndarray]] = {}
+                    for d in (-h, h):
+                        if -1.0 <= centre + d <= 1.0:
+                            sliders = list(best.sliders)
+                            sliders[j] = centre + d
+                            trial[d] = score(sliders)
+                    if len(trial) == 2:
+                        lo, hi = trial[-h][0], trial[h][0]
+                        curvature = lo - 2.0 * best_cost + hi
+                        if math.isfinite(curvature) and curvature > 0:
+                            x = float(np.clip(0.5 * h * (lo - hi) / curvature, -h, h))
+                            if 0.1 * h < abs(x) < 0.9 * h:
+                                sliders = list(best.sliders)
+                                sliders[j] = float(np.clip(centre + x, -1.0, 1.0))
+                                trial[x] = score(sliders)
+                    move = min(trial, key=lambda d: trial[d][0], default=None)
+                    if move is not None and trial[move][0] < best_cost:
+                        best_cost, cand, best_t = trial[move]
+                        assert cand is not None
+                        best = cand
+                if best_cost >= base_cost:
+                    break  # no coordinate helped at this step: take a smaller one
+                # Pattern moves (Hooke-Jeeves): features that trade off against each other
+                # (a longer shaft with a shorter blade) form diagonal valleys that single
+                # coordinates climb slowly; repeat the sweep's net move while it helps.
+                for _ in range(cfg.refine_sweeps):
+                    ahead = [float(np.clip(2 * b - a, -1.0, 1.0))
+                             for a, b in zip(base, best.sliders, strict=True)]
+                    cost, cand, pose = score(ahead)
+                    if cand is None or cost >= best_cost:
+                        break
+                    base = best.sliders
+                    best_cost, best, best_t = cost, cand, pose
+        return best_cost, best, best_t
+
+    def _search_sequential(self, problem: _Problem) -> tuple[_Candidate, np.ndarray, int]:
+        cfg = self.config
+        k = len(self.fit_features)
+        nodes = self.start_nodes()
+        if cfg.start_levels == 0 or not k:
+            cost, pose = self._initial(problem, nodes[0])
+            starts = [(cost, nodes[0], pose)]
+        else:
+            starts = self._multistart(problem, nodes)[:cfg.start_keep]
+        best_cost, best, best_t = math.inf, nodes[0], np.eye(4)
+        for cost, cand, pose in starts:
+            # The paper's grid passes, then the continuous refinement from where they end;
+            # and the refinement from the start itself: coordinate-wise grid lines over
+            # features that compensate for each other (a shorter shaft with a longer blade
+            # folded back along it) can lead from a good start into the wrong valley, which
+            # the refinement's small steps and pattern moves do not leave. The lower cost wins.
+            grid_cost, grid_best, grid_t = self._grid_passes(problem, cand, cost, pose)
+            for result in (self._refine(problem, grid_best, grid_cost, grid_t,
+                                        cfg.refine_steps),
+                           self._refine(problem, cand, cost, pose,
+                                        (cfg.start_step, *cfg.refine_steps))):
+                if result[0] < best_cost:
+                    best_cost, best, best_t = result
+        return best, best_t, problem.edits
 
     def _coordinate_search(self, problem: _Problem, best_idx: tuple[int, ...], best_cost: float,
                            best_t: np.ndarray) -> tuple[tuple[int, ...], float, np.ndarray]:
@@ -883,6 +1140,7 @@ class ChamferClassifier:
         method: str = "fast",
         name: str | None = None,
         visibility: Callable[[np.ndarray], np.ndarray] | None = None,
+        support_height: float | None = None,
     ) -> Classification:
         """Fit, measure and decide whether the observed object can replace the source tool.
 
@@ -895,6 +1153,7 @@ class ChamferClassifier:
             method: ``"fast"`` or ``"sequential"``.
             name: The object's name, carried into the result.
             visibility: Optional occlusion test (see :meth:`fit`).
+            support_height: Height [m] of the surface under the object (see :meth:`fit`).
 
         Returns:
             The :class:`Classification`. Causal physical features without an estimate are
@@ -905,6 +1164,13 @@ class ChamferClassifier:
             ClassificationError: An estimate for an unknown feature or a non-finite one.
         """
         start = time.perf_counter()
+        estimates = self._estimates(mass, physical)
+        fit = self.fit(points, camera=camera, completed=completed, method=method,
+                       visibility=visibility, support_height=support_height)
+        return self.decide(fit, estimates=estimates, name=name, started=start)
+
+    def _estimates(self, mass: float | None,
+                   physical: Mapping[str, float] | None) -> dict[str, float]:
         estimates: dict[str, float] = {}
         for key, value in dict(physical or {}).items():
             if key not in self.features:
@@ -921,8 +1187,33 @@ class ChamferClassifier:
             if not math.isfinite(value):
                 raise ClassificationError(f"the estimate of {key!r} is not finite ({value}); "
                                           "pass a finite number")
-        fit = self.fit(points, camera=camera, completed=completed, method=method,
-                       visibility=visibility)
+        return estimates
+
+    def decide(self, fit: FitResult, *, mass: float | None = None,
+               physical: Mapping[str, float] | None = None, name: str | None = None,
+               estimates: Mapping[str, float] | None = None,
+               started: float | None = None) -> Classification:
+        """Measure a fit's causal values and check them (and the estimates) against the ranges.
+
+        The decision step of :meth:`classify`, for a caller that needs the fit before it has
+        every estimate (the pipeline transfers the grasp from the fit, weighs the object there,
+        then decides with the mass).
+
+        Args:
+            fit: A :class:`FitResult` of this classifier.
+            mass: The object's estimated mass [kg].
+            physical: Estimates of other physical features ``{name: value}`` [unit].
+            name: The object's name, carried into the result.
+            estimates: Already checked estimates (internal; overrides mass and physical).
+            started: ``time.perf_counter()`` at the start of the classification (internal).
+
+        Returns:
+            The :class:`Classification` (its ``seconds`` count the fit's time when ``started``
+            is not given).
+        """
+        t0 = time.perf_counter()
+        if estimates is None:
+            estimates = self._estimates(mass, physical)
         inferred = {n: float(self.features[n].measure(fit.tool)) for n in self.fit_features}
         inferred.update(estimates)
         violations: list[Violation] = []
@@ -943,9 +1234,11 @@ class ChamferClassifier:
             min(margins, key=lambda f: margins[f]) if margins else None)
         explanation = self._explain(inferred, violations, unchecked, deciding)
         margin = min(margins.values()) if margins else math.inf
+        seconds = (time.perf_counter() - started if started is not None
+                   else fit.seconds + time.perf_counter() - t0)
         return Classification(name, suitable, inferred, tuple(violations), tuple(unchecked),
-                              fit.chamfer, time.perf_counter() - start, fit.tool, fit.transform,
-                              fit.sliders, explanation, deciding, float(margin), method)
+                              fit.chamfer, seconds, fit.tool, fit.transform, fit.sliders,
+                              explanation, deciding, float(margin), fit.method)
 
     def _explain(self, inferred: Mapping[str, float], violations: Sequence[Violation],
                  unchecked: Sequence[str], deciding: str | None) -> str:

@@ -10,7 +10,10 @@ Two modes:
 * ``"se2z"``: for table-top objects. The source's tilt (the rotation part of the initial
   transform, the identity for a tool lying in its resting pose) stays fixed; ICP solves a yaw
   about the target's z axis and a full 3-D translation. The objects rest on the same table, so
-  this removes the roll and pitch that a partial view cannot pin down.
+  this removes the roll and pitch that a partial view cannot pin down. With ``fixed_z`` the
+  vertical translation is pinned as well (the object rests on a surface of known height, so
+  its lowest point is known to lie there): only the yaw and the horizontal translation are
+  solved, which makes heights and thicknesses measurable from where the top of the object is.
 
 ICP pairs points both ways, each direction with its own weight: every target point with its
 nearest source point, and every source point (only those facing ``camera``, when one is
@@ -44,6 +47,7 @@ __all__ = [
     "pca_frame",
     "rigid_fit",
     "rotation_z",
+    "surfel_distances",
 ]
 
 MODES = ("se3", "se2z")
@@ -102,6 +106,23 @@ def _check_mode(mode: str) -> str:
     return mode
 
 
+FixedZ = float | Callable[[np.ndarray], float] | None
+"""A pinned vertical translation [m]: a number, or a function of the rotation (3, 3) (the
+lowest point of a tilted model depends on the tilt), or None for a free one."""
+
+
+def _fixed_z(fixed_z: FixedZ, rot: np.ndarray, mode: str) -> float | None:
+    if fixed_z is None:
+        return None
+    if mode != "se2z":
+        raise GeometryError("fixed_z pins the vertical translation of a table-top object; it "
+                            "needs mode='se2z'")
+    value = float(fixed_z(rot)) if callable(fixed_z) else float(fixed_z)
+    if not math.isfinite(value):
+        raise GeometryError(f"fixed_z must be finite, got {value}")
+    return value
+
+
 def _homogeneous(rot: np.ndarray, trans: np.ndarray) -> np.ndarray:
     out = np.eye(4)
     out[:3, :3] = rot
@@ -149,7 +170,8 @@ def _xy_axis_angle(points: np.ndarray) -> float:
 
 
 def pca_candidates(source: np.ndarray, target: np.ndarray, *, mode: str = "se3",
-                   tilts: tuple[np.ndarray, ...] = (np.eye(3),)) -> list[np.ndarray]:
+                   tilts: tuple[np.ndarray, ...] = (np.eye(3),),
+                   fixed_z: FixedZ = None) -> list[np.ndarray]:
     """Initial transforms (4, 4) that put the source's principal axes on the target's.
 
     A principal axis has no sign, and axes with similar variances can swap, so all the
@@ -158,7 +180,8 @@ def pca_candidates(source: np.ndarray, target: np.ndarray, *, mode: str = "se3",
     * ``"se3"``: the 24 proper signed permutations of the axes, with centroids matched.
     * ``"se2z"``: for each fixed ``tilt`` (3, 3) of the source, the 4 yaws that align the
       major axes in the xy plane (sign, and a quarter turn for square footprints); xy from the
-      centroids, z from the top (the highest points are the ones a camera above sees).
+      centroids, z from the top (the highest points are the ones a camera above sees), or
+      ``fixed_z`` (see :func:`icp`) when given.
     """
     _check_mode(mode)
     src = as_cloud(source, "source cloud")
@@ -180,18 +203,20 @@ def pca_candidates(source: np.ndarray, target: np.ndarray, *, mode: str = "se3",
             moved = src @ rot.T
             trans = np.empty(3)
             trans[:2] = tgt[:, :2].mean(axis=0) - moved[:, :2].mean(axis=0)
-            trans[2] = tgt[:, 2].max() - moved[:, 2].max()
+            pinned = _fixed_z(fixed_z, rot, mode)
+            trans[2] = tgt[:, 2].max() - moved[:, 2].max() if pinned is None else pinned
             out.append(_homogeneous(rot, trans))
     return out
 
 
 # ----------------------------------------------------------------------------- ICP
 def rigid_fit(p: np.ndarray, q: np.ndarray, w: np.ndarray | None = None, *, mode: str = "se3",
-              tilt: np.ndarray | None = None) -> np.ndarray:
+              tilt: np.ndarray | None = None, fixed_z: float | None = None) -> np.ndarray:
     """The rigid transform (4, 4) minimising ``sum w_i ||T p_i - q_i||^2`` (weighted Kabsch).
 
     In ``"se2z"`` mode the rotation is ``Rz(yaw) @ tilt`` (tilt fixed, identity by default) and
-    only the yaw and the translation are solved.
+    only the yaw and the translation are solved; ``fixed_z`` [m] pins the translation's z
+    (a yaw does not move points vertically, so the yaw and x, y stay optimal).
     """
     _check_mode(mode)
     w = np.ones(len(p)) if w is None else np.asarray(w, dtype=np.float64)
@@ -216,6 +241,11 @@ def rigid_fit(p: np.ndarray, q: np.ndarray, w: np.ndarray | None = None, *, mode
     trans = q_bar - rot @ p_bar
     if mode == "se2z":
         rot = rot @ base
+        pinned = _fixed_z(fixed_z, rot, mode)
+        if pinned is not None:
+            trans[2] = pinned
+    elif fixed_z is not None:
+        _fixed_z(fixed_z, rot, mode)  # raises: se3 has no vertical to pin
     return _homogeneous(rot, trans)
 
 
@@ -245,6 +275,8 @@ def icp(
     point_weight: float = 0.1,
     reverse_points: int | None = None,
     visibility: Callable[[np.ndarray], np.ndarray] | None = None,
+    fixed_z: FixedZ = None,
+    surfel_radius: float | None = None,
 ) -> Alignment:
     """Trimmed, two-way ICP from ``init``, point-to-point or point-to-plane.
 
@@ -290,9 +322,22 @@ def icp(
             :class:`~toolanalogy_reasoner.geometry.DepthVisibility` on the observed depth
             image, which also knows about other objects in front). Applied after the
             back-face test; needs ``camera``.
+        fixed_z: ``"se2z"`` only: pin the translation's z [m] (a number, or a function of
+            the fixed rotation ``init[:3, :3]``), e.g. so that the model's lowest point lies
+            on the support surface the object rests on. None leaves it free.
+        surfel_radius: With ``source_normals``, score each target point by its distance to
+            the nearest source sample taken as a small disc of this radius [m] (the patch of
+            surface the sample stands for: ``sqrt(area / (pi n))``) instead of as a point: the
+            distance along the sample's normal, plus whatever of the distance along the surface
+            exceeds the radius. A sparse model then no longer puts a floor of about half its
+            sample spacing under the cost, which would hide the few-millimetre differences
+            between slider settings; a point beyond a part's edge still counts in full.
 
     Returns:
         The :class:`Alignment`.
+
+    Raises:
+        GeometryError: Bad clouds, weights or options (``fixed_z`` outside ``"se2z"``).
     """
     _check_mode(mode)
     src = as_cloud(source, "source cloud")
@@ -317,6 +362,9 @@ def icp(
                             "metric='point'")
     transform = np.eye(4) if init is None else np.asarray(init, dtype=np.float64).copy()
     tilt = transform[:3, :3].copy()
+    pinned = _fixed_z(fixed_z, tilt, mode)
+    if pinned is not None:
+        transform[2, 3] = pinned
     s_tree = source_tree or cKDTree(src)
     t_tree = target_tree if target_tree is not None or source_to_target == 0 else cKDTree(tgt)
     cam = None if camera is None else _View(np.asarray(camera, dtype=np.float64).reshape(3),
@@ -329,7 +377,7 @@ def icp(
         iterations += 1
         residual, p, q, w, idx = _pairs(transform, src, tgt, s_tree, t_tree, trim,
                                         target_to_source, source_to_target, normals, cam,
-                                        reverse_points)
+                                        reverse_points, surfel_radius)
         if residual < best_residual:
             best_residual, best_transform = residual, transform
         if previous - residual < tolerance:
@@ -338,25 +386,32 @@ def icp(
         previous = residual
         if metric == "plane":
             assert normals is not None  # checked above
-            transform = _plane_step(transform, p, normals[idx], q, w, mode, point_weight)
+            transform = _plane_step(transform, p, normals[idx], q, w, mode, point_weight,
+                                    pinned)
         else:
             # In se2z mode the tilt of the initial transform stays; only the yaw is solved.
-            transform = rigid_fit(p, q, w, mode=mode, tilt=tilt if mode == "se2z" else None)
+            transform = rigid_fit(p, q, w, mode=mode, tilt=tilt if mode == "se2z" else None,
+                                  fixed_z=pinned)
     if not converged and evaluate_final:
         residual, *_ = _pairs(transform, src, tgt, s_tree, t_tree, trim, target_to_source,
-                              source_to_target, normals, cam, reverse_points)
+                              source_to_target, normals, cam, reverse_points, surfel_radius)
         if residual < best_residual:
             best_residual, best_transform = residual, transform
     chamfer = best_residual if trim >= 1.0 else _full_cost(
         best_transform, src, tgt, s_tree, t_tree, target_to_source, source_to_target,
-        normals, cam, reverse_points)
+        normals, cam, reverse_points, surfel_radius)
     return Alignment(best_transform, float(best_residual), float(chamfer), iterations,
                      converged, mode)
 
 
 def _plane_step(transform: np.ndarray, p: np.ndarray, n: np.ndarray, q: np.ndarray,
-                w: np.ndarray, mode: str, point_weight: float) -> np.ndarray:
-    """One Gauss-Newton step of weighted point-to-plane (+ point-to-point) alignment."""
+                w: np.ndarray, mode: str, point_weight: float,
+                pinned: float | None = None) -> np.ndarray:
+    """One Gauss-Newton step of weighted point-to-plane (+ point-to-point) alignment.
+
+    With ``pinned`` (se2z) the z translation is held at that value: its row and column are
+    left out of the normal equations.
+    """
     rot, trans = transform[:3, :3], transform[:3, 3]
     x = p @ rot.T + trans
     nw = n @ rot.T
@@ -386,10 +441,19 @@ def _plane_step(transform: np.ndarray, p: np.ndarray, n: np.ndarray, q: np.ndarr
     hess = wp.T @ plane + lam * h_point
     grad = wp.T @ r + lam * g_point
     hess += 1e-9 * np.trace(hess) * np.eye(len(hess))
-    delta = -np.linalg.solve(hess, grad)
+    if mode == "se2z" and pinned is not None:
+        free = [0, 1, 2]  # yaw, x, y: a yaw about the vertical moves no point up or down
+        delta = np.zeros(4)
+        delta[free] = -np.linalg.solve(hess[np.ix_(free, free)], grad[free])
+    else:
+        delta = -np.linalg.solve(hess, grad)
     if mode == "se2z":
         step_rot = rotation_z(float(delta[0]))
         step_t = delta[1:4]
+        if pinned is not None:
+            out = _homogeneous(step_rot @ rot, step_rot @ (trans - c) + c + step_t)
+            out[2, 3] = pinned
+            return out
     else:
         omega = delta[:3]
         angle = float(np.linalg.norm(omega))
@@ -436,8 +500,22 @@ def _reverse_subset(transform: np.ndarray, src: np.ndarray, normals: np.ndarray 
     return vis if reverse_points is None else vis[:int(reverse_points)]
 
 
+def surfel_distances(points: np.ndarray, samples: np.ndarray, normals: np.ndarray,
+                     idx: np.ndarray, dist: np.ndarray, radius: float) -> np.ndarray:
+    """Distances (n,) [m] of points (n, 3) to discs of ``radius`` at their nearest samples.
+
+    ``idx``/``dist`` are the nearest-sample indices and point distances (a KD-tree query);
+    each sample ``samples[idx]`` with unit normal ``normals[idx]`` stands for a disc of
+    surface: the distance is ``sqrt(along_normal^2 + max(0, across - radius)^2)``.
+    """
+    offset = points - samples[idx]
+    along = np.abs(np.einsum("ij,ij->i", offset, normals[idx]))
+    across = np.sqrt(np.maximum(dist * dist - along * along, 0.0))
+    return np.sqrt(along * along + np.maximum(across - radius, 0.0) ** 2)
+
+
 def _pairs(transform, src, tgt, s_tree, t_tree, trim, w_ts, w_st, normals, cam,
-           reverse_points=None):
+           reverse_points=None, surfel_radius=None):
     """Trimmed pairs both ways: (residual, source pts, target pts, weights, source indices)."""
     rot, trans = transform[:3, :3], transform[:3, 3]
     tgt_in_src = (tgt - trans) @ rot
@@ -445,6 +523,8 @@ def _pairs(transform, src, tgt, s_tree, t_tree, trim, w_ts, w_st, normals, cam,
     residual = 0.0
     if w_ts > 0:
         dist, idx = s_tree.query(tgt_in_src, k=1)
+        if surfel_radius is not None and normals is not None:
+            dist = surfel_distances(tgt_in_src, src, normals, idx, dist, surfel_radius)
         if trim < 1.0:
             keep = _trimmed(dist, trim)
             idx, dist, q = idx[keep], dist[keep], tgt[keep]
@@ -473,11 +553,15 @@ def _pairs(transform, src, tgt, s_tree, t_tree, trim, w_ts, w_st, normals, cam,
 
 
 def _full_cost(transform, src, tgt, s_tree, t_tree, w_ts, w_st, normals, cam,
-               reverse_points=None) -> float:
+               reverse_points=None, surfel_radius=None) -> float:
     total = 0.0
     if w_ts > 0:
         inv = invert(transform)
-        total += w_ts * float(s_tree.query(tgt @ inv[:3, :3].T + inv[:3, 3], k=1)[0].mean())
+        local = tgt @ inv[:3, :3].T + inv[:3, 3]
+        dist, idx = s_tree.query(local, k=1)
+        if surfel_radius is not None and normals is not None:
+            dist = surfel_distances(local, src, normals, idx, dist, surfel_radius)
+        total += w_ts * float(dist.mean())
     if w_st > 0:
         vis = _reverse_subset(transform, src, normals, cam, reverse_points)
         if not len(vis):
@@ -507,6 +591,8 @@ def align(
     reverse_points: int | None = None,
     evaluate_final: bool = True,
     visibility: Callable[[np.ndarray], np.ndarray] | None = None,
+    fixed_z: FixedZ = None,
+    surfel_radius: float | None = None,
 ) -> Alignment:
     """PCA initial alignment, then ICP from the best few starts; the best result by Chamfer.
 
@@ -522,11 +608,11 @@ def align(
     t_tree = target_tree or cKDTree(tgt)
     cam = None if camera is None else _View(np.asarray(camera, dtype=np.float64).reshape(3),
                                             visibility)
-    candidates = pca_candidates(src, tgt, mode=mode, tilts=tilts)
+    candidates = pca_candidates(src, tgt, mode=mode, tilts=tilts, fixed_z=fixed_z)
     scored: list[tuple[float, int, np.ndarray]] = []
     for init in candidates:
         cost = _full_cost(init, src, tgt, s_tree, t_tree, target_to_source, source_to_target,
-                          source_normals, cam, reverse_points)
+                          source_normals, cam, reverse_points, surfel_radius)
         scored.append((cost, len(scored), init))
     scored.sort(key=lambda item: (item[0], item[1]))
     best: Alignment | None = None
@@ -536,7 +622,7 @@ def align(
                      source_normals=source_normals, camera=camera, source_tree=s_tree,
                      target_tree=t_tree, metric=metric, point_weight=point_weight,
                      reverse_points=reverse_points, evaluate_final=evaluate_final,
-                     visibility=visibility)
+                     visibility=visibility, fixed_z=fixed_z, surfel_radius=surfel_radius)
         if best is None or result.chamfer < best.chamfer:
             best = result
     assert best is not None
