@@ -55,6 +55,7 @@ from toolanalogy_reasoner.sweeps.code_version import task_code_version
 
 __all__ = [
     "DEFAULT_JOINT_CAP",
+    "DEFAULT_METHOD",
     "DEFAULT_REFINE_STEPS",
     "CandidateReport",
     "ExecutionAttempt",
@@ -136,6 +137,11 @@ def _source_name(task: str) -> str:
     from toolanalogy_reasoner.suggest.base import TASK_SOURCE_TOOLS
 
     return TASK_SOURCE_TOOLS[_task_name(task)][1]
+
+
+DEFAULT_METHOD = "sequential"
+"""The Chamfer optimiser `select` uses unless told otherwise: the paper's per-feature search
+(multi-started and refined), which recovers values far better than the fast lattice."""
 
 
 # ============================================================================= selection
@@ -514,7 +520,7 @@ class Selector:
         ModelFileError: A bad model file.
     """
 
-    def __init__(self, model: Any, *, task: str | None = None, method: str = "sequential",
+    def __init__(self, model: Any, *, task: str | None = None, method: str = DEFAULT_METHOD,
                  complete: bool = False, vlm: Any = "auto", n_points: int = 2048,
                  fit_config: Any = None) -> None:
         self.model = load_model(model, task=task)
@@ -662,7 +668,7 @@ def select(
     task: str | None = None,
     objects: Sequence[str] | None = None,
     seed: int = 0,
-    method: str = "sequential",
+    method: str = DEFAULT_METHOD,
     complete: bool = False,
     vlm: Any = "auto",
     n_points: int = 2048,
