@@ -101,6 +101,113 @@ def test_a_mass_lower_bound_is_checked_like_an_estimate_as_the_selector_does():
     assert curve[3]["accuracy"] == 0.5  # a lower bound above the range rejects
 
 
+def _model_with_mass_floor() -> CausalModel:
+    model = _model()
+    length, angle, mass, width = model.features
+    heavy = FeatureRecord("mass", "physical", "kg", True, effect=0.6, p_value=0.01,
+                          working_range=(0.3, 0.5))
+    return CausalModel("pull", "hockey_stick", "offline", (length, angle, heavy, width))
+
+
+def test_features_the_classifier_left_unchecked_are_skipped_not_counted():
+    # The Selector's own list: mass was not checked, so 0.9 kg cannot reject the object.
+    told = {**_report(0.5, 1.5, 0.9), "unchecked": ["mass"]}
+    # Its rule without a list: a lower bound under the range's low end proves nothing ...
+    floor = _report(0.5, 1.5, 0.1, lower_bound=True)
+    # ... while a measured 0.1 kg is an estimate, below the range, and rejects.
+    measured = _report(0.5, 1.5, 0.1)
+    curve = ablation_accuracy([told, floor, measured], [True, True, False],
+                              _model_with_mass_floor())
+    last = curve[-1]
+    assert last["features"] == ["length", "angle", "mass"]
+    assert last["predicted_suitable"] == 2 and last["accuracy"] == 1.0
+    assert last["n_unchecked"] == 2
+    assert curve[2]["n_unchecked"] == 0  # mass not among the first two features
+
+
+def test_an_empty_ablation_has_no_accuracy_rather_than_nan():
+    curve = ablation_accuracy([], [], _model())
+    assert all(c["accuracy"] is None and c["stderr"] is None and c["n"] == 0 for c in curve)
+
+
+def _objects():
+    # Two objects Ours observed (one misjudged by the fit), two checked with measured values.
+    def obj(length, outcomes, inferred=None):
+        o = {"measured": {"length": length, "angle": 1.5, "mass": 0.3}, "outcomes": outcomes,
+             "label": float(np.mean(outcomes)) >= 0.5, "observed": inferred is not None}
+        if inferred is not None:
+            o.update(inferred={"length": inferred, "angle": 1.5, "mass": 0.3}, unchecked=[],
+                     mass={"kg": 0.3, "lower_bound": False})
+        return o
+
+    return [obj(0.5, [1, 1], inferred=0.5), obj(0.1, [0, 0], inferred=0.5),
+            obj(0.6, [1, 0]), obj(0.2, [0, 0])]
+
+
+def test_the_ablation_summary_separates_inferred_and_measured_values():
+    summary = bench._ablation_summary(_objects(), _model())
+    assert summary["n_classified"] == 2
+    assert summary["suitable_share"] == 0.5 and summary["observed_suitable_share"] == 0.5
+    assert summary["success_share"] == pytest.approx(3 / 8)
+    # One of four objects has seeds that disagree (1, 0): whatever the verdict, it agrees with
+    # one of its two rollouts, so the best possible accuracy is (1 + 1 + 0.5 + 1) / 4.
+    assert summary["ceiling"] == pytest.approx(0.875) and summary["ceiling_observed"] == 1.0
+    assert summary["seed_agreement"] == pytest.approx(0.75)  # the paper's line: 1 - d
+    assert summary["seed_disagreement"] == pytest.approx(0.25)
+    inferred = {c["k"]: c["accuracy"] for c in summary["accuracy_by_k"]}
+    measured = {c["k"]: c["accuracy"] for c in summary["accuracy_by_k_measured"]}
+    same = {c["k"]: c["accuracy"] for c in summary["accuracy_by_k_measured_observed"]}
+    assert inferred[1] == 0.5  # the fit put the short stick's length inside the range
+    assert same[1] == 1.0  # its measured length is outside: the gap is perception's
+    # Nothing checked: every rollout success counts, 3 of 8. With length: the (1, 0) object
+    # is called suitable and scores 0.5, the others are right.
+    assert measured[0] == pytest.approx(3 / 8) and measured[1] == pytest.approx(0.875)
+    assert measured[1] <= summary["ceiling"]
+    assert all(c["n"] == 4 for c in summary["accuracy_by_k_measured"])
+
+
+def test_the_rollout_ceiling_bounds_any_one_verdict_per_object():
+    from toolanalogy_reasoner.bench import rollout_ceiling
+
+    outcomes = np.array([[1, 1, 0], [0, 0, 0], [1, 0, 1], [0, 1, 0]])
+    best = rollout_ceiling(outcomes)
+    assert best == pytest.approx((2 / 3 + 1 + 2 / 3 + 2 / 3) / 4)
+    rng = np.random.default_rng(0)
+    rates = outcomes.mean(axis=1)
+    for _ in range(20):  # no verdicts do better
+        verdict = rng.integers(0, 2, size=4).astype(bool)
+        assert np.mean(np.where(verdict, rates, 1 - rates)) <= best + 1e-12
+    # With two seeds it is 1 - d / 2, d the share of objects whose seeds disagree.
+    two = np.array([[1, 0], [1, 1], [0, 0], [0, 1]])
+    assert rollout_ceiling(two) == pytest.approx(1 - seed_disagreement(two) / 2)
+
+
+def test_generated_objects_are_drawn_once_and_replayed_from_the_cache(tmp_path):
+    from toolanalogy_envs import make_tool
+    from toolanalogy_reasoner.editing import features_for
+
+    source = make_tool("hockey_stick")
+    table = features_for(source)
+    length = FeatureRecord("shaft_length", "geometric", "m", True, effect=1.0, p_value=0.001,
+                           working_range=(0.3, 0.5),
+                           boundary_tools={"low": {"slider": -0.4}, "high": {"slider": 0.5}})
+    blade = FeatureRecord("blade_width", "geometric", "m", False, effect=0.0, p_value=1.0)
+    model = CausalModel("pull", "hockey_stick", "offline", (length, blade))
+    config = BenchConfig(tasks=("pull",), store=str(tmp_path / "sweeps.sqlite"))
+    names = ["shaft_length", "blade_width"]
+    tools, draws, _refused, cached = bench._generated_objects("pull", model, table, names,
+                                                              source, 4, config)
+    assert not cached and len(tools) == 4 and len({t.content_hash for t in tools}) == 4
+    # Even draws keep the causal slider inside its working range, odd ones put it outside.
+    inside = [-0.4 <= d["shaft_length"] <= 0.5 for d in draws]
+    assert inside == [True, False, True, False]
+    again, draws2, _r, cached = bench._generated_objects("pull", model, table, names, source,
+                                                         3, config)
+    assert cached and draws2 == draws[:3]
+    assert [t.content_hash for t in again] == [t.content_hash for t in tools[:3]]
+    assert list((tmp_path / "ablation_draws").glob("pull-*.json"))
+
+
 def test_the_rule_with_every_feature_is_compared_with_the_selectors_verdict():
     reports = [{**_report(0.5, 1.5, 0.3), "suitable": True},
                {**_report(0.1, 1.5, 0.3), "suitable": True}]  # e.g. a VLM overruled the fit
@@ -118,6 +225,57 @@ def test_config_refuses_unknown_tasks_methods_and_bad_counts():
     with pytest.raises(BenchError, match="generated_seeds"):
         BenchConfig(generated_seeds=1)
     assert BenchConfig(tasks=("ToolReach-v0",)).tasks == ("reach",)
+
+
+def test_defaults_come_from_the_commands_they_belong_to(monkeypatch):
+    import inspect
+
+    from toolanalogy_reasoner import ground_truth, pipeline
+
+    config = BenchConfig()
+    assert config.classifier == inspect.signature(pipeline.Selector).parameters[
+        "method"].default
+    train = inspect.signature(pipeline.train).parameters
+    assert (config.train_seeds, config.n_values, config.refine_steps) == (
+        train["seeds"].default, train["n_values"].default, train["refine_steps"].default)
+    assert config.gt_seeds == inspect.signature(ground_truth.ground_truth).parameters[
+        "seeds"].default
+
+    class Other:  # the Selector with another default: the bench follows it
+        def __init__(self, model, *, method="fast"):
+            pass
+
+    monkeypatch.setattr(pipeline, "Selector", Other)
+    assert BenchConfig().classifier == "fast"
+
+
+def test_generated_counts_can_differ_per_task():
+    config = BenchConfig(generated=1000, generated_by_task={"ToolScoop-v0": 150})
+    assert config.n_generated("scoop") == 150 and config.n_generated("pull") == 1000
+    assert config.to_json()["generated_by_task"] == {"scoop": 150}
+    with pytest.raises(BenchError, match="unknown task"):
+        BenchConfig(generated_by_task={"push": 3})
+    with pytest.raises(BenchError, match="generated_observed"):
+        BenchConfig(generated_observed=-1)
+
+
+def test_the_generated_flag_takes_one_count_or_counts_per_task():
+    from toolanalogy_reasoner.cli import _parse_generated
+
+    assert _parse_generated("1000") == {"generated": 1000}
+    assert _parse_generated("pull=1000, scoop=150") == {
+        "generated_by_task": {"pull": 1000, "scoop": 150}}
+    assert _parse_generated("500,scoop=100") == {"generated": 500,
+                                                 "generated_by_task": {"scoop": 100}}
+    with pytest.raises(BenchError, match="task=N"):
+        _parse_generated("many")
+
+
+def test_ours_ranks_with_the_shared_rule_of_toolanalogy_select():
+    reports = [{"name": "b", "suitable": False, "score": 0.9},
+               {"name": "a", "suitable": True, "score": 0.1},
+               {"name": "c", "suitable": True, "score": float("inf")}]
+    assert bench._rank_reports(reports) == ["c", "a", "b"]
 
 
 def test_quick_shrinks_the_counts_and_keeps_explicit_overrides():
@@ -207,9 +365,16 @@ def test_quick_bench_ablation_has_a_ceiling_and_one_bar_per_causal_feature(quick
     n_causal = sum(1 for f in model["features"] if f["causal"] and f["working_range"])
     ab = info["ablation"]
     assert ab["n_objects"] == details["config"]["generated"]
+    assert ab["n_observed"] == min(details["config"]["generated_observed"], ab["n_objects"])
     assert 0.0 <= ab["ceiling"] <= 1.0
     assert [c["k"] for c in ab["accuracy_by_k"]] == list(range(n_causal + 1))
-    assert ab["accuracy_by_k"][0]["accuracy"] == pytest.approx(ab["suitable_share"])
+    assert [c["k"] for c in ab["accuracy_by_k_measured"]] == list(range(n_causal + 1))
+    # Nothing checked calls everything suitable: the accuracy is the share of successful
+    # rollouts (of the objects Ours classified, which excludes any whose observation failed).
+    assert ab["accuracy_by_k"][0]["accuracy"] == pytest.approx(ab["observed_success_share"])
+    assert ab["accuracy_by_k_measured"][0]["accuracy"] == pytest.approx(ab["success_share"])
+    assert all(c["accuracy"] <= ab["ceiling"] + 1e-9 for c in ab["accuracy_by_k_measured"])
+    assert all(len(o["outcomes"]) == len(ab["seeds"]) for o in ab["objects"])
     assert {s["feature"] for s in info["sensitivity"]} == {f["name"] for f in
                                                            model["features"]}
 

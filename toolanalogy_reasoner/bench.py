@@ -16,9 +16,10 @@ What one run does, per task
    scene puts each candidate when it is observed, rendered or simulated):
 
    * *Ours* observes every candidate (one depth view, a mass from the joint torques of a lift),
-     classifies it with the trained model and ranks suitable candidates first, each group by
-     its working-range margin (:class:`~toolanalogy_reasoner.pipeline.Selector`, the same
-     order as :func:`~toolanalogy_reasoner.pipeline.select`);
+     classifies it with the trained model (the Chamfer optimiser ``toolanalogy select``
+     defaults to) and ranks suitable candidates first, each group by its working-range margin
+     (:class:`~toolanalogy_reasoner.pipeline.Selector` and the shared rule
+     :func:`~toolanalogy_reasoner.ranking.rank_candidates`);
    * every baseline ranks the candidates
      (:func:`~toolanalogy_reasoner.baselines.make_baseline` ``(name).rank(..., seed=s)``).
 
@@ -31,18 +32,32 @@ What one run does, per task
    against the unedited source over its edits (the discovery effect), with its standard
    deviation over bootstrap resamples of the seeds, and the seed-noise floor of the causal
    test.
-5. **Ablation on generated objects.** ``generated`` new objects (default 1000, the paper's
-   count): the source tool with every suggested feature edited at once. Causal sliders are
-   drawn inside their working ranges for half of them and with one causal feature outside its
-   range for the other half; non-causal sliders are uniform over the whole edit range. Each
-   object is simulated on ``generated_seeds`` seeds (label: suitable at >= 50 %) and observed
-   and classified once, like a library object. Accuracy is then computed when only the ``k``
-   most influential causal features (by discovery effect) are checked, ``k = 0 ..  K``; ``k =
-   0`` checks nothing and calls every object suitable, so its accuracy is the share of
-   suitable labels. The fit itself always uses every causal geometric feature: the ablation
-   varies which inferred values are *checked*. The ceiling is one minus the mean pairwise
-   disagreement between the seeds' outcomes of the same object, the accuracy a perfect
-   predictor of one seed's outcome could reach.
+5. **Ablation on generated objects.** ``generated`` new objects per task (default 1000, the
+   paper's count; ``generated_by_task`` overrides it per task): the source tool with every
+   suggested feature edited at once. Causal sliders are drawn inside their working ranges for
+   half of them and with one causal feature outside its range for the other half; non-causal
+   sliders are uniform over the whole edit range. The accepted draws are cached next to the
+   store and replayed (drawing is cheap except where coupled features make the editor refuse
+   most draws). Each object is simulated on ``generated_seeds`` seeds (default 2, the fewest
+   that give a seed disagreement; label: suitable at >= 50 %) through the sweep store, so an
+   interrupted run resumes. Two predictions per object: the causal model's check on the editor's
+   *measured* feature values (every object; nothing of perception in it), and, for the first
+   ``generated_observed`` objects (default 200), Ours' own classification from one depth view
+   and a lift, like a library object (the paper's bars; the difference between the two on the
+   same objects is what perception and the Chamfer fit cost). Accuracy is computed when only the
+   ``k`` most influential causal features (by discovery effect) are checked, ``k = 0 .. K``; ``k
+   = 0`` checks nothing and calls every object suitable. A feature the classifier left unchecked
+   for an object (a mass the lift only bounded from below, under the range's low end) is skipped
+   for it, as the Selector does. The fit itself always uses every causal geometric feature: the
+   ablation varies which values are *checked*. Accuracy is counted per rollout: each object
+   scores the share of its seeds' outcomes its verdict agrees with, so a suitable verdict on an
+   object that succeeded on one seed of two scores 0.5, and ``k = 0`` scores the share of
+   successful rollouts. The ceiling (dashed) is then exact: the best any classifier that gives
+   each object one verdict could reach on these rollouts, the mean of ``max(k, s - k) / s`` (``1
+   - d/2`` with two seeds, ``d`` the share of objects whose seeds disagree). The paper's dashed
+   line, one minus the mean pairwise disagreement between seeds (``1 - d``), is drawn dotted; it
+   is not a bound on this accuracy. Why not every generated object observed: on 2 cores an
+   observation and fit costs about 1.5-3 s, so 3 x 1000 of them alone would take over an hour.
 6. **Timing** of classification per object and method: Ours' observation, fit and weighing
    per candidate (its lattice, built once per model, is reported apart); a baseline's
    ``rank`` time divided by the number of candidates (renders included; views rendered for one
@@ -64,7 +79,10 @@ models and their per-feature plots) and ``gt/gt_<task>.{json,md}``.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import dataclasses
+import hashlib
+import inspect
 import itertools
 import json
 import math
@@ -80,7 +98,10 @@ from typing import Any
 
 import numpy as np
 
+from toolanalogy_reasoner import ground_truth as _ground_truth
+from toolanalogy_reasoner import pipeline as _pipeline
 from toolanalogy_reasoner.errors import ReasonerError
+from toolanalogy_reasoner.ranking import rank_candidates
 
 __all__ = [
     "METHOD_COLUMNS",
@@ -90,6 +111,7 @@ __all__ = [
     "ablation_accuracy",
     "quick_config",
     "run_benchmark",
+    "rollout_ceiling",
     "seed_disagreement",
     "top_n_accuracy",
     "write_report",
@@ -130,10 +152,32 @@ class BenchError(ReasonerError, ValueError):
     """The benchmark was called wrongly (unknown task or method, bad counts)."""
 
 
+def _default_of(func: Callable[..., Any], name: str) -> Any:
+    """The default value of ``func``'s keyword ``name`` (the single source of a default)."""
+    return inspect.signature(func).parameters[name].default
+
+
+def _train_default(name: str) -> Any:
+    return _default_of(_pipeline.train, name)
+
+
+#: Ours' Chamfer optimiser unless told otherwise: whatever ``toolanalogy select`` uses
+#: (:class:`~toolanalogy_reasoner.pipeline.Selector`'s default), read from its signature.
+def default_classifier() -> str:
+    """The classifier optimiser :class:`~toolanalogy_reasoner.pipeline.Selector` defaults to."""
+    return str(_default_of(_pipeline.Selector, "method"))
+
+
 # ============================================================================= configuration
 @dataclasses.dataclass(frozen=True)
 class BenchConfig:
     """Settings of one benchmark run (the defaults are the full run).
+
+    Defaults that belong to another command are read from it, not copied: ``gt_seeds`` from
+    :func:`~toolanalogy_reasoner.ground_truth.ground_truth`, ``train_seeds``, ``n_values``,
+    ``refine_steps`` and ``suggester`` from :func:`~toolanalogy_reasoner.pipeline.train`, and
+    ``classifier`` from :class:`~toolanalogy_reasoner.pipeline.Selector` (what ``toolanalogy
+    select`` uses).
 
     Attributes:
         tasks: Task names, in table order.
@@ -148,13 +192,20 @@ class BenchConfig:
             benchmark's numbers do not depend on it and it would add about 480 rollouts per
             task. Rollouts a default ``toolanalogy train`` stored are reused either way.
         generated: Generated objects per task for the ablation (the paper: 1000; 0 skips it).
-        generated_seeds: Rollouts per generated object (>= 2, for the seed disagreement).
+        generated_by_task: Per-task overrides of ``generated`` (``{"scoop": 200}``).
+        generated_seeds: Rollouts per generated object (>= 2, for the seed disagreement; the
+            label and the ceiling both come from these seeds).
+        generated_observed: How many of the generated objects (the first ones drawn; the
+            draws alternate inside / outside the working ranges) Ours also observes and
+            classifies from a depth view and a lift, like a library object. Every generated
+            object is also checked with its measured (editor) feature values.
         methods: Methods to run (``"ours"`` and baseline names); others get no row.
         workers: Worker processes for rollouts and for Ours' observations (None: all CPUs;
             0: everything in this process).
         store: Result store path (None: the default ``~/.cache/toolanalogy/sweeps.sqlite``).
         suggester: Feature suggester of the training (``"offline"`` or ``"vlm"``).
-        classifier: Chamfer optimiser of Ours, ``"fast"`` or ``"sequential"``.
+        classifier: Chamfer optimiser of Ours, ``"fast"`` or ``"sequential"`` (default: the
+            Selector's, see above).
         vlm_second_opinion: Let Ours ask the VLM boundary classifier about hollow-looking
             objects when an endpoint is configured.
         ablation_seed: Seed of the generated objects' slider draws.
@@ -163,18 +214,23 @@ class BenchConfig:
 
     tasks: tuple[str, ...] = TASKS
     seeds: int = 10
-    gt_seeds: int = 10
-    train_seeds: int = 10
-    n_values: int = 10
-    refine_steps: int = 2
+    gt_seeds: int = dataclasses.field(
+        default_factory=lambda: int(_default_of(_ground_truth.ground_truth, "seeds")))
+    train_seeds: int = dataclasses.field(default_factory=lambda: int(_train_default("seeds")))
+    n_values: int = dataclasses.field(default_factory=lambda: int(_train_default("n_values")))
+    refine_steps: int = dataclasses.field(
+        default_factory=lambda: int(_train_default("refine_steps")))
     joint_cap: int = 0
     generated: int = 1000
-    generated_seeds: int = 3
+    generated_by_task: Mapping[str, int] = dataclasses.field(default_factory=dict)
+    generated_seeds: int = 2
+    generated_observed: int = 200
     methods: tuple[str, ...] = ("ours", *BASELINES)
     workers: int | None = None
     store: str | None = None
-    suggester: str = "offline"
-    classifier: str = "fast"
+    suggester: str = dataclasses.field(
+        default_factory=lambda: str(_train_default("suggester")))
+    classifier: str = dataclasses.field(default_factory=default_classifier)
     vlm_second_opinion: bool = True
     ablation_seed: int = 0
     quick: bool = False
@@ -198,10 +254,22 @@ class BenchConfig:
         object.__setattr__(self, "methods", tuple(dict.fromkeys(self.methods)))
         for name, low in (("seeds", 1), ("gt_seeds", 1), ("train_seeds", 2), ("n_values", 2),
                           ("refine_steps", 0), ("joint_cap", 0), ("generated", 0),
-                          ("generated_seeds", 2)):
+                          ("generated_seeds", 2), ("generated_observed", 0)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < low:
                 raise BenchError(f"{name} must be an integer >= {low}, got {value!r}")
+        per_task = {}
+        for t, value in dict(self.generated_by_task).items():
+            try:
+                key = task_name(t)
+            except Exception as exc:  # UnknownNameError lists the valid names
+                raise BenchError(f"generated_by_task: unknown task {t!r}; valid: "
+                                 f"{', '.join(TASKS)}") from exc
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise BenchError(f"generated_by_task[{t!r}] must be an integer >= 0, got "
+                                 f"{value!r}")
+            per_task[key] = value
+        object.__setattr__(self, "generated_by_task", per_task)
         if self.workers is not None and (isinstance(self.workers, bool)
                                          or not isinstance(self.workers, int)
                                          or self.workers < 0):
@@ -211,17 +279,21 @@ class BenchConfig:
             raise BenchError(f"classifier must be 'fast' or 'sequential', got "
                              f"{self.classifier!r}")
 
+    def n_generated(self, task: str) -> int:
+        """Generated objects for ``task``'s ablation (``generated_by_task``, else ``generated``)."""
+        return int(self.generated_by_task.get(task, self.generated))
+
     def to_json(self) -> dict[str, Any]:
         """The settings as a JSON-ready dict."""
-        return {k: list(v) if isinstance(v, tuple) else v
-                for k, v in dataclasses.asdict(self).items()}
+        return {k: list(v) if isinstance(v, tuple) else dict(v) if isinstance(v, Mapping)
+                else v for k, v in dataclasses.asdict(self).items()}
 
 
 #: What ``--quick`` changes (every other setting keeps its full-run value). Four training seeds
 #: are the fewest with which the causal test can reach significance after the Holm correction
 #: over six or seven features (three seeds give p >= 0.008 on a clean step).
 QUICK = {"seeds": 2, "gt_seeds": 3, "train_seeds": 4, "n_values": 4, "refine_steps": 0,
-         "joint_cap": 0, "generated": 6, "generated_seeds": 2}
+         "joint_cap": 0, "generated": 6, "generated_seeds": 2, "generated_observed": 6}
 
 
 def quick_config(**overrides: Any) -> BenchConfig:
@@ -260,6 +332,25 @@ def seed_disagreement(outcomes: np.ndarray) -> float:
     return float(np.mean(k * (s - k) / (s * (s - 1) / 2)))
 
 
+def rollout_ceiling(outcomes: np.ndarray) -> float:
+    """The best accuracy any one-verdict-per-object classifier can reach on these rollouts.
+
+    An object with ``k`` successes out of ``s`` seeds agrees with at most ``max(k, s - k)`` of
+    them whatever the verdict, so the bound is the mean of ``max(k, s - k) / s``. With two
+    seeds it is ``1 - d / 2``, where ``d`` is the share of objects whose seeds disagree
+    (:func:`seed_disagreement`; the paper's dashed line is ``1 - d``, the agreement of two
+    seeds with each other).
+
+    Args:
+        outcomes: (objects, seeds) of 0/1, at least one seed.
+    """
+    arr = np.asarray(outcomes, dtype=float)
+    if arr.ndim != 2 or arr.shape[1] < 1 or arr.shape[0] == 0:
+        raise BenchError(f"outcomes must be (objects, seeds), got shape {arr.shape}")
+    rate = arr.mean(axis=1)
+    return float(np.mean(np.maximum(rate, 1.0 - rate)))
+
+
 def _mean_std(values: Sequence[float]) -> tuple[float, float]:
     arr = np.asarray(values, dtype=float)
     return float(arr.mean()), float(arr.std())  # population std, as the paper's ±
@@ -291,6 +382,7 @@ def _assess(job: tuple[int, Any, int]) -> dict[str, Any]:
             "score": float(report.score), "explanation": report.explanation,
             "inferred": {k: float(v) for k, v in report.inferred.items()},
             "deciding_feature": report.deciding_feature, "mass": report.mass,
+            "unchecked": [str(u) for u in getattr(report.classification, "unchecked", ())],
             "hollow_fraction": float(report.hollow_fraction),
             "second_opinion": report.second_opinion,
             "seconds": {k: float(v) for k, v in report.seconds.items()},
@@ -327,13 +419,9 @@ def _assess_all(model_path: pathlib.Path, task: str, jobs: list[tuple[int, Any, 
 
 
 def _rank_reports(reports: Sequence[Mapping[str, Any]]) -> list[str]:
-    """Names in :func:`~toolanalogy_reasoner.pipeline.select`'s order: suitable first, each
-    group by score (highest first; an unbounded margin first), then by name."""
-    def key(r: Mapping[str, Any]) -> tuple:
-        score = r["score"] if math.isfinite(r["score"]) else 1e9
-        return (not r["suitable"], -score, r["name"])
-
-    return [r["name"] for r in sorted(reports, key=key)]
+    """Names in the shared ranking order (:func:`toolanalogy_reasoner.ranking.rank_candidates`,
+    the rule ``toolanalogy select`` uses)."""
+    return [r["name"] for r in rank_candidates(reports)]
 
 
 # ============================================================================= per-task stages
@@ -477,7 +565,8 @@ def _rank_ours(task: str, trained: Any, candidates: Sequence[str], suitable: Seq
         per_seed.append(top_n_accuracy(order, suitable) if suitable else math.nan)
         per_object += [sum(r["seconds"].values()) for r in mine]
         reports.append({r["name"]: {k: r[k] for k in ("suitable", "score", "explanation",
-                                                       "inferred", "mass", "seconds")}
+                                                       "inferred", "mass", "unchecked",
+                                                       "seconds")}
                         for r in mine})
     opinions = [r["second_opinion"] for r in results if r["second_opinion"]]
     if any("skipped" not in o for o in opinions):
@@ -570,6 +659,11 @@ def _slider_bounds(rec: Any) -> tuple[float, float]:
     return float(lo), float(hi)
 
 
+#: Version of :func:`_draw_generated` and the redraw loop of :func:`_generated_objects`; bump
+#: it when either changes, so cached draws are not replayed.
+_DRAW_VERSION = 1
+
+
 def _draw_generated(model: Any, names: Sequence[str], i: int,
                     rng: np.random.Generator) -> dict[str, float]:
     """Sliders of generated object ``i``: causal ones inside their working ranges (even ``i``)
@@ -601,62 +695,139 @@ def _by_influence(model: Any) -> list[Any]:
                                  else 1.0, f.name))
 
 
+def _unchecked(report: Mapping[str, Any], model: Any) -> set[str]:
+    """Causal features the classifier left unchecked for this object.
+
+    The Selector's own list (``report["unchecked"]``) when the report has one. Otherwise its
+    rule for a weighing that only bounded the mass from below: a lower bound under the mass
+    range's low end proves nothing, so mass stays unchecked (a lower bound inside or above the
+    range is checked like an estimate).
+    """
+    if report.get("unchecked") is not None:
+        return {str(u) for u in report["unchecked"]}
+    out: set[str] = set()
+    mass = report.get("mass")
+    if isinstance(mass, Mapping) and mass.get("lower_bound"):
+        for f in model.causal_features:
+            if f.kind == "physical" and f.unit == "kg" and f.working_range is not None:
+                value = (report.get("inferred") or {}).get(f.name, mass.get("kg"))
+                if value is None or value < f.working_range[0]:
+                    out.add(f.name)
+    return out
+
+
 def ablation_accuracy(reports: Sequence[Mapping[str, Any]], labels: Sequence[bool],
                       model: Any) -> list[dict[str, Any]]:
     """Accuracy when only the ``k`` most influential causal features are checked.
 
     Args:
-        reports: Ours' compact reports of the generated objects: ``inferred`` values (the
-            fitted geometric values and the weighed mass) and, optionally, the Selector's own
-            verdict ``suitable``.
-        labels: Simulated label per object (True: suitable).
+        reports: Per object, ``inferred`` (``{feature: value}``: Ours' fitted geometric values
+            and weighed mass, or the editor's measured values) and optionally ``unchecked``
+            (the features the classifier could not check), ``mass`` (the weighing report) and
+            the Selector's own verdict ``suitable``.
+        labels: Per object, its simulated success rate over its seeds (in [0, 1]; a bool
+            label counts as 0 or 1).
         model: The causal model (working ranges; features ranked by :func:`_by_influence`).
 
     Returns:
         One entry per ``k = 0 .. K``: ``{k, features, accuracy, stderr, n,
-        predicted_suitable}``. An object is predicted suitable when each checked value that was
-        inferred lies in its working range, the rule of
-        :class:`~toolanalogy_reasoner.classify.ChamferClassifier` (a mass the lift could only
-        bound from below is checked like an estimate, as the Selector does). The last entry
-        also counts ``agrees_with_selector``: how often the rule with every causal feature
-        gives the Selector's verdict (they differ only where a VLM second opinion overruled
-        the fit).
+        predicted_suitable, n_unchecked}``. ``accuracy`` is the mean over objects of the
+        share of the object's rollouts the verdict agrees with (a suitable verdict agrees
+        with each success, an unsuitable one with each failure), so seed noise costs accuracy
+        exactly as it does in :func:`rollout_ceiling`; ``stderr`` is its standard error over
+        objects. An object is predicted suitable when each checked
+        feature with a value lies in its working range, the rule of
+        :class:`~toolanalogy_reasoner.classify.ChamferClassifier`. A feature the classifier
+        left unchecked for an object (:func:`_unchecked`, e.g. a mass the lift only bounded
+        from below, under the range's low end) is skipped for that object, as the Selector
+        does; ``n_unchecked`` counts the objects where that happened for one of the ``k``
+        features. The last entry also counts ``agrees_with_selector``: how often the rule with
+        every causal feature gives the Selector's verdict (they differ only where a VLM
+        second opinion overruled the fit).
     """
     ranked = _by_influence(model)
-    truth = np.asarray(labels, dtype=bool)
+    truth = np.asarray(labels, dtype=float)  # success rate per object (0/1 for a label)
+    skipped = [_unchecked(r, model) for r in reports]
     out = []
+    pred = np.ones(len(reports), dtype=bool)
     for k in range(len(ranked) + 1):
         used = ranked[:k]
         pred = np.array([all(f.working_range[0] <= r["inferred"][f.name] <= f.working_range[1]
-                             for f in used if r["inferred"].get(f.name) is not None)
-                         for r in reports], dtype=bool)
-        acc = float(np.mean(pred == truth)) if len(truth) else math.nan
+                             for f in used if f.name not in skip
+                             and r["inferred"].get(f.name) is not None)
+                         for r, skip in zip(reports, skipped, strict=True)], dtype=bool)
+        # Per object: the share of its rollouts the verdict agrees with.
+        agree = np.where(pred, truth, 1.0 - truth)
+        acc = float(agree.mean()) if len(truth) else None  # None: no objects
         out.append({"k": k, "features": [f.name for f in used], "accuracy": acc,
-                    "stderr": float(math.sqrt(acc * (1 - acc) / len(truth))) if len(truth)
-                    else None, "n": int(len(truth)),
-                    "predicted_suitable": int(pred.sum())})
+                    "stderr": None if acc is None else
+                    float(agree.std() / math.sqrt(len(truth))), "n": int(len(truth)),
+                    "predicted_suitable": int(pred.sum()),
+                    "n_unchecked": int(sum(1 for skip in skipped
+                                           if any(f.name in skip for f in used)))})
     verdicts = [r.get("suitable") for r in reports]
     if out and reports and all(v is not None for v in verdicts):
         out[-1]["agrees_with_selector"] = int(np.sum(np.array(verdicts, dtype=bool) == pred))
     return out
 
 
-def _ablation(task: str, trained: Any, config: BenchConfig, out: pathlib.Path, store: Any,
-              executor: Any, progress: bool, say: Callable[[str], None]) -> dict[str, Any]:
-    from toolanalogy_envs.rollout import env_id_for
-    from toolanalogy_reasoner.counterfactuals import make_counterfactual
-    from toolanalogy_reasoner.ground_truth import SUITABLE_THRESHOLD
-    from toolanalogy_reasoner.sweeps import grid, run_sweep, task_code_version
+def _file_digest(paths: Sequence[pathlib.Path]) -> str:
+    h = hashlib.sha256()
+    for path in sorted(paths):
+        h.update(path.name.encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()[:16]
 
-    model = trained.model
-    table = {e.name: e.feature for e in trained.counterfactuals.features}
-    names = [f.name for f in model.features if f.name in table]
-    source = trained.counterfactuals.source_tool
+
+def _draws_cache_path(task: str, model: Any, names: Sequence[str], source: Any,
+                      config: BenchConfig) -> pathlib.Path:
+    """Where the accepted slider draws of a task's generated objects are cached.
+
+    The key covers everything the draws depend on: the task, the draw seed, the source tool,
+    the edited features, the model's causal features and slider-unit working ranges, the
+    editor's code and :data:`_DRAW_VERSION`. A replayed draw the editor now refuses makes the
+    whole sequence be drawn again.
+    """
+    from toolanalogy_reasoner import counterfactuals, editing
+
+    feats = [[f.name, f.kind, bool(f.causal),
+              None if f.working_range is None else [float(v) for v in f.working_range],
+              list(_slider_bounds(f)) if f.causal else None] for f in model.features]
+    code = _file_digest([*pathlib.Path(editing.__file__).parent.glob("*.py"),
+                         pathlib.Path(counterfactuals.__file__)])
+    payload = json.dumps([task, config.ablation_seed, source.content_hash, list(names), feats,
+                          code, _DRAW_VERSION], sort_keys=True)
+    digest = hashlib.sha256(payload.encode()).hexdigest()[:16]
+    return pathlib.Path(config.store or ".").parent / "ablation_draws" / f"{task}-{digest}.json"
+
+
+def _generated_objects(task: str, model: Any, table: Mapping[str, Any], names: Sequence[str],
+                       source: Any, n: int, config: BenchConfig
+                       ) -> tuple[list[Any], list[dict[str, float]], int, bool]:
+    """The first ``n`` generated objects: (tools, slider draws, refused draws, from cache).
+
+    The draws are a deterministic sequence (``ablation_seed``); draws the editor refuses are
+    redrawn. Most of the cost is in refused draws where features are coupled (a box's top area
+    and its footprint), so the accepted draws are cached next to the store and replayed.
+    """
+    from toolanalogy_reasoner.counterfactuals import make_counterfactual
+
+    path = _draws_cache_path(task, model, names, source, config)
+    if path.is_file():
+        try:
+            cached = json.loads(path.read_text())
+            if len(cached["draws"]) >= n:
+                draws = [dict(d) for d in cached["draws"][:n]]
+                tools = [make_counterfactual(source, d, features=table, role="generated").tool
+                         for d in draws]
+                refused = int(cached["refused_until"][n - 1]) if n else 0
+                return tools, draws, refused, True
+        except (OSError, ValueError, KeyError, ReasonerError):
+            pass  # a stale or broken cache: draw again
     rng = np.random.default_rng([config.ablation_seed, TASKS.index(task)])
-    t0 = time.perf_counter()
-    tools, sliders, refused = [], [], 0
+    tools, draws, refused_until, refused = [], [], [], 0
     seen: set[str] = set()
-    while len(tools) < config.generated and refused < 50 * config.generated + 50:
+    while len(tools) < n and refused < 50 * n + 50:
         draw = _draw_generated(model, names, len(tools), rng)
         try:
             cf_ = make_counterfactual(source, draw, features=table, role="generated")
@@ -668,40 +839,137 @@ def _ablation(task: str, trained: Any, config: BenchConfig, out: pathlib.Path, s
             continue
         seen.add(cf_.tool.content_hash)
         tools.append(cf_.tool)
-        sliders.append(draw)
-    t_generate = time.perf_counter() - t0
-    say(f"  ablation {task}: {len(tools)} generated objects ({refused} draws the editor "
-        f"refused), simulating {config.generated_seeds} seeds each")
+        draws.append(draw)
+        refused_until.append(refused)
+    if len(tools) == n:
+        with contextlib.suppress(OSError):  # a read-only cache folder only costs time
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(f".{os.getpid()}.tmp")
+            tmp.write_text(json.dumps({"task": task, "draws": draws,
+                                       "refused_until": refused_until}))
+            os.replace(tmp, path)
+    return tools, draws, refused, False
+
+
+def _ablation(task: str, trained: Any, config: BenchConfig, out: pathlib.Path, store: Any,
+              executor: Any, progress: bool, say: Callable[[str], None]) -> dict[str, Any]:
+    """Generated objects: simulated labels, and Ours' checks with measured and inferred values.
+
+    Every generated object is simulated on ``generated_seeds`` seeds through the sweep store
+    (so an interrupted run resumes) and checked with its measured feature values (what the
+    editor built: the causal model's ranges alone). The first ``generated_observed`` are also
+    observed and classified by Ours from a depth view and a lift, like a library object (the
+    paper's bars): the gap between the two curves on the same objects is what perception and
+    the Chamfer fit cost.
+    """
+    from toolanalogy_envs.rollout import env_id_for
+    from toolanalogy_reasoner.ground_truth import SUITABLE_THRESHOLD
+    from toolanalogy_reasoner.sweeps import grid, run_sweep, task_code_version
+
+    model = trained.model
+    table = {e.name: e.feature for e in trained.counterfactuals.features}
+    names = [f.name for f in model.features if f.name in table]
+    source = trained.counterfactuals.source_tool
+    n = config.n_generated(task)
     t0 = time.perf_counter()
+    tools, sliders, refused, from_cache = _generated_objects(task, model, table, names, source,
+                                                             n, config)
+    t_generate = time.perf_counter() - t0
+    n_observed = min(config.generated_observed, len(tools))
     seeds = list(range(config.generated_seeds))
+    say(f"  ablation {task}: {len(tools)} generated objects ({refused} draws the editor "
+        f"refused{', replayed from the cache' if from_cache else ''}), simulating "
+        f"{len(seeds)} seeds each; Ours observes the first {n_observed}")
+    t0 = time.perf_counter()
     result = run_sweep(grid([env_id_for(task)], tools, seeds=seeds), store, executor,
                        code_version=task_code_version(task), progress=progress)
     rows: dict[str, dict[int, bool]] = {}
     for row in result.rows:
         rows.setdefault(row.tool_hash, {})[int(row.seed)] = bool(row.success)
     outcomes = np.array([[float(rows[t.content_hash][s]) for s in seeds] for t in tools])
+    outcomes = outcomes.reshape(len(tools), len(seeds))
     t_sim = time.perf_counter() - t0
     labels = [bool(o.mean() >= SUITABLE_THRESHOLD) for o in outcomes]
     t0 = time.perf_counter()
-    jobs = [(i, tool, i) for i, tool in enumerate(tools)]
+    checked = [f.name for f in _by_influence(model) if f.name in table]
+    measured = [{name: float(table[name].measure(tool)) for name in checked} for tool in tools]
+    t_measure = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    jobs = [(i, tools[i], i) for i in range(n_observed)]
     reports = _assess_all(out / "models" / f"{task}.json", task, jobs, config,
-                          desc=f"ablation {task}", progress=progress)
+                          desc=f"ablation {task}", progress=progress) if jobs else []
     t_classify = time.perf_counter() - t0
-    failed = [r for r in reports if "error" in r]
-    good = [(r, lab) for r, lab in zip(reports, labels, strict=True) if "error" not in r]
-    curve = ablation_accuracy([r for r, _ in good], [lab for _, lab in good], model)
-    disagreement = seed_disagreement(outcomes) if len(tools) else math.nan
-    return {"n_objects": len(tools), "n_refused_draws": refused, "seeds": seeds,
-            "n_classified": len(good), "classification_errors": [r["error"] for r in failed][:5],
-            "suitable_share": float(np.mean(labels)) if labels else None,
-            "seed_disagreement": disagreement, "ceiling": 1.0 - disagreement,
-            "accuracy_by_k": curve,
-            "seconds": {"generate": t_generate, "simulate": t_sim, "classify": t_classify},
+    by_index = {r["index"]: r for r in reports}
+    objects = []
+    for i, (draw, outcome, label, values) in enumerate(zip(sliders, outcomes, labels, measured,
+                                                           strict=True)):
+        r = by_index.get(i)
+        obj = {"sliders": draw, "outcomes": outcome.tolist(), "label": label,
+               "measured": values, "observed": r is not None}
+        if r is not None:
+            obj.update({"suitable": r.get("suitable"), "inferred": r.get("inferred"),
+                        "mass": r.get("mass"), "unchecked": r.get("unchecked"),
+                        "error": r.get("error")})
+        objects.append(obj)
+    summary = _ablation_summary(objects, model)
+    return {"n_objects": len(tools), "n_refused_draws": refused, "draws_from_cache": from_cache,
+            "seeds": seeds, "n_observed": n_observed, **summary,
+            "classification_errors": [r["error"] for r in reports if "error" in r][:5],
+            "seconds": {"generate": t_generate, "simulate": t_sim, "measure": t_measure,
+                        "classify": t_classify},
             "rollouts_run": result.n_run, "rollouts_from_store": result.n_skipped,
-            "objects": [{"sliders": s, "outcomes": o.tolist(), "label": lab,
-                         "suitable": r.get("suitable"), "inferred": r.get("inferred")}
-                        for s, o, lab, r in zip(sliders, outcomes, labels, reports,
-                                                strict=True)]}
+            "objects": objects}
+
+
+def _ablation_summary(objects: Sequence[Mapping[str, Any]], model: Any) -> dict[str, Any]:
+    """The ablation's curves and ceilings from its objects (also used by :func:`write_report`).
+
+    Accuracy is per rollout (:func:`ablation_accuracy`); ``ceiling`` is
+    :func:`rollout_ceiling`, the most any classifier could reach on these rollouts, and
+    ``seed_agreement`` the paper's dashed line (1 - :func:`seed_disagreement`).
+    ``accuracy_by_k``: Ours' inferred values on the observed objects (the paper's bars);
+    ``accuracy_by_k_measured``: the measured values on every generated object;
+    ``accuracy_by_k_measured_observed``: the measured values on the observed objects only (the
+    same objects as ``accuracy_by_k``, so the two differ only by perception and the fit).
+    """
+    def ceiling(objs: Sequence[Mapping[str, Any]]) -> float | None:
+        return rollout_ceiling(np.array([o["outcomes"] for o in objs])) if objs else None
+
+    def agreement(objs: Sequence[Mapping[str, Any]]) -> float | None:
+        return 1.0 - seed_disagreement(np.array([o["outcomes"] for o in objs])) if objs \
+            else None
+
+    def share(objs: Sequence[Mapping[str, Any]]) -> float | None:
+        return float(np.mean([o["label"] for o in objs])) if objs else None
+
+    def success(objs: Sequence[Mapping[str, Any]]) -> float | None:
+        return float(np.mean([np.mean(o["outcomes"]) for o in objs])) if objs else None
+
+    def rates(objs: Sequence[Mapping[str, Any]]) -> list[float]:
+        return [float(np.mean(o["outcomes"])) for o in objs]
+
+    observed = [o for o in objects if o.get("observed", True) and o.get("inferred") is not None
+                and not o.get("error")]
+    known = [o for o in objects if o.get("measured") is not None]  # older runs lack them
+    known_obs = [o for o in observed if o.get("measured") is not None]
+
+    def as_measured(objs: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+        return [{"inferred": o["measured"], "unchecked": []} for o in objs]
+
+    out = {"n_classified": len(observed),
+           "suitable_share": share(objects), "observed_suitable_share": share(observed),
+           "success_share": success(objects), "observed_success_share": success(observed),
+           "ceiling": ceiling(objects), "ceiling_observed": ceiling(observed),
+           "seed_agreement": agreement(objects),
+           "seed_agreement_observed": agreement(observed),
+           "accuracy_by_k": ablation_accuracy(observed, rates(observed), model),
+           "accuracy_by_k_measured": ablation_accuracy(
+               as_measured(known), rates(known), model) if known else [],
+           "accuracy_by_k_measured_observed": ablation_accuracy(
+               as_measured(known_obs), rates(known_obs), model) if known_obs else []}
+    out["seed_disagreement"] = None if out["seed_agreement"] is None else \
+        1.0 - out["seed_agreement"]
+    return out
 
 
 # ============================================================================= the runner
@@ -760,7 +1028,8 @@ def run_benchmark(config: BenchConfig, out: str | os.PathLike[str], *, progress:
                                     "candidates": [c.name for c in candidates],
                                     "ground_truth": gt.to_json_dict(), "methods": {}}
             trained = None
-            if "ours" in config.methods or config.generated:
+            n_generated = config.n_generated(task)
+            if "ours" in config.methods or n_generated:
                 say(f"[{task}] training Ours on {source.name} ({config.train_seeds} seeds)")
                 t0 = time.perf_counter()
                 trained = _train(task, config, out, executor, progress, say)
@@ -791,7 +1060,7 @@ def run_benchmark(config: BenchConfig, out: str | os.PathLike[str], *, progress:
                 info["methods"][key] = extra
                 stage[name] = time.perf_counter() - t0
                 say(f"[{task}] {key}: {_cell(row)} ({stage[name]:.0f} s)")
-            if config.generated and trained is not None:
+            if n_generated and trained is not None:
                 t0 = time.perf_counter()
                 info["ablation"] = _ablation(task, trained, config, out, store, executor,
                                              progress, say)
@@ -802,7 +1071,28 @@ def run_benchmark(config: BenchConfig, out: str | os.PathLike[str], *, progress:
             details["tasks"][task] = info
             say(f"[{task}] done in {stage['total']:.0f} s: " + ", ".join(
                 f"{k} {_cell(v)}" for k, v in rows.items()))
+            if task != config.tasks[-1]:  # the finished tasks survive a stop part-way
+                details["seconds"] = time.perf_counter() - started
+                details["complete"] = False
+                _write_outputs(out, results, details)
     details["seconds"] = time.perf_counter() - started
+    details["complete"] = True
+    _write_outputs(out, results, details)
+    say(f"wrote {out / 'results.json'}, {out / 'results.md'} and the plots in "
+        f"{time.perf_counter() - started:.0f} s")
+    return results
+
+
+def _write_outputs(out: pathlib.Path, results: Mapping[str, Any],
+                   details: dict[str, Any]) -> None:
+    """Write ``results.json``, ``details.json``, the plots and ``results.md``.
+
+    Called after every task as well as at the end, so a run stopped part-way leaves the
+    finished tasks' results (``details["complete"]`` is False until the last task is done).
+    """
+    order = {t: i for i, t in enumerate(TASKS)}
+    results = {t: results[t] for t in sorted(results, key=lambda t: order.get(t, len(order)))}
+    details["tasks"] = {t: details["tasks"][t] for t in results if t in details["tasks"]}
     (out / "results.json").write_text(json.dumps(results, indent=2, allow_nan=False) + "\n")
     (out / "details.json").write_text(json.dumps(_json_safe(details), indent=2,
                                                  allow_nan=False) + "\n")
@@ -810,9 +1100,6 @@ def run_benchmark(config: BenchConfig, out: str | os.PathLike[str], *, progress:
              "ablation": plot_ablation(details, out / "ablation.png"),
              "timing": plot_timing(results, out / "timing.png")}
     (out / "results.md").write_text(results_markdown(results, details, plots))
-    say(f"wrote {out / 'results.json'}, {out / 'results.md'} and the plots in "
-        f"{time.perf_counter() - started:.0f} s")
-    return results
 
 
 def write_report(out: str | os.PathLike[str]) -> pathlib.Path:
@@ -841,9 +1128,7 @@ def write_report(out: str | os.PathLike[str]) -> pathlib.Path:
         ab = info.get("ablation")
         model_path = out / "models" / f"{task}.json"
         if ab and ab.get("objects") and model_path.is_file():
-            good = [o for o in ab["objects"] if o.get("inferred") is not None]
-            ab["accuracy_by_k"] = ablation_accuracy(good, [o["label"] for o in good],
-                                                    read_model(model_path))
+            ab.update(_ablation_summary(ab["objects"], read_model(model_path)))
     (out / "details.json").write_text(json.dumps(_json_safe(details), indent=2,
                                                  allow_nan=False) + "\n")
     plots = {"sensitivity": plot_sensitivity_bars(details, out / "sensitivity.png"),
@@ -967,15 +1252,38 @@ def results_markdown(results: Mapping[str, Any], details: Mapping[str, Any],
         ab = details["tasks"][task].get("ablation")
         if not ab:
             continue
-        lines.append(f"**{task}**: {ab['n_classified']} generated objects, "
-                     f"{len(ab['seeds'])} seeds each, {_pct(ab['suitable_share'])} % suitable; "
-                     f"ceiling (1 - seed disagreement) {_pct(ab['ceiling'])} %.")
+        lines.append(f"**{task}**: {ab['n_objects']} generated objects, "
+                     f"{len(ab['seeds'])} seeds each: {_pct(ab['suitable_share'])} % suitable "
+                     f"(>= 50 % of seeds), {_pct(ab.get('success_share'))} % of rollouts "
+                     f"succeed; ceiling {_pct(ab['ceiling'])} % (the seeds of "
+                     f"{_pct(ab.get('seed_disagreement'))} % of the objects disagree; the "
+                     f"paper's 1 - pairwise disagreement: {_pct(ab.get('seed_agreement'))} %). "
+                     f"Ours observed and classified the first {ab['n_classified']} of them "
+                     f"({_pct(ab.get('observed_success_share'))} % of rollouts succeed, "
+                     f"ceiling {_pct(ab.get('ceiling_observed'))} %)"
+                     + (f"; {ab['n_objects'] - ab['n_classified']} checked with measured "
+                        "values only" if ab['n_objects'] > ab['n_classified'] else "") + ".")
         lines.append("")
-        lines.append("| k | features checked | accuracy |")
-        lines.append("|---|---|---|")
+        lines.append("Accuracy per rollout (each object scores the share of its seeds its "
+                     "verdict agrees with), ± its standard error over objects.")
+        lines.append("")
+        lines.append(f"| k | features checked | Ours, inferred ({ab['n_classified']}) | "
+                     f"measured, same {ab['n_classified']} | measured, all "
+                     f"{ab['n_objects']} | objects with a checked feature unchecked |")
+        lines.append("|---|---|---|---|---|---|")
+        meas = {e["k"]: e for e in ab.get("accuracy_by_k_measured") or []}
+        meas_obs = {e["k"]: e for e in ab.get("accuracy_by_k_measured_observed") or []}
+
+        def acc(entry: Mapping[str, Any] | None) -> str:
+            if entry is None or entry.get("accuracy") is None:
+                return "-"
+            return f"{_pct(entry['accuracy'])} ± {_pct(entry['stderr'])} %"
+
         for entry in ab["accuracy_by_k"]:
-            lines.append(f"| {entry['k']} | {', '.join(entry['features']) or '(none)'} | "
-                         f"{_pct(entry['accuracy'])} ± {_pct(entry['stderr'])} % |")
+            k = entry["k"]
+            lines.append(f"| {k} | {', '.join(entry['features']) or '(none)'} | {acc(entry)} | "
+                         f"{acc(meas_obs.get(k))} | {acc(meas.get(k))} | "
+                         f"{entry.get('n_unchecked', 0)} |")
         lines.append("")
     lines += ["## Time per stage [s]", ""]
     stages = sorted({k for t in results for k in details["tasks"][t]["stage_seconds"]})
@@ -985,7 +1293,9 @@ def results_markdown(results: Mapping[str, Any], details: Mapping[str, Any],
         st = details["tasks"][task]["stage_seconds"]
         lines.append(f"| {task} | " + " | ".join(
             f"{st[k]:.0f}" if k in st else "-" for k in stages) + " |")
-    lines += ["", f"Whole run: {details['seconds']:.0f} s on {details['machine']['cpus']} CPUs.",
+    done = "Whole run" if details.get("complete", True) else \
+        f"**Incomplete run** (stopped after {', '.join(results)})"
+    lines += ["", f"{done}: {details['seconds']:.0f} s on {details['machine']['cpus']} CPUs.",
               ""]
     for name, path in plots.items():
         if path is not None:
@@ -1073,30 +1383,47 @@ def plot_ablation(details: Mapping[str, Any], path: pathlib.Path) -> pathlib.Pat
     tasks = [t for t, info in details["tasks"].items() if info.get("ablation")]
     if not tasks:
         return None
-    fig = _figure(max(3.8 * len(tasks), 5.0), 3.8)
+    fig = _figure(max(4.4 * len(tasks), 5.0), 4.2)
     axes = fig.subplots(1, len(tasks), squeeze=False)[0]
     for ax, task in zip(axes, tasks, strict=True):
         ab = details["tasks"][task]["ablation"]
         curve = ab["accuracy_by_k"]
+        meas = {e["k"]: e for e in ab.get("accuracy_by_k_measured") or []}
         x = np.arange(len(curve))
+        width = 0.4 if meas else 0.8
         acc = [c["accuracy"] if c["accuracy"] is not None else 0.0 for c in curve]
         err = [c["stderr"] or 0.0 for c in curve]
         colours = [_NON_CAUSAL if c["k"] == 0 else _CAUSAL for c in curve]
-        ax.bar(x, acc, yerr=err, color=colours, capsize=3, edgecolor="0.3", lw=0.6)
+        ax.bar(x - (width / 2 if meas else 0.0), acc, width, yerr=err, color=colours,
+               capsize=3, edgecolor="0.3", lw=0.6,
+               label=f"Ours, inferred ({ab['n_classified']} observed)")
+        if meas:
+            m_acc = [(meas.get(c["k"]) or {}).get("accuracy") or 0.0 for c in curve]
+            m_err = [(meas.get(c["k"]) or {}).get("stderr") or 0.0 for c in curve]
+            ax.bar(x + width / 2, m_acc, width, yerr=m_err, color="white", hatch="///",
+                   capsize=3, edgecolor=_CAUSAL, lw=0.8,
+                   label=f"measured values ({ab['n_objects']})")
         if ab.get("ceiling") is not None:
             ax.axhline(ab["ceiling"], color="0.2", ls="--", lw=1.2,
-                       label=f"seed-agreement ceiling {100 * ab['ceiling']:.0f} %")
+                       label=f"ceiling (seed noise) {100 * ab['ceiling']:.0f} %")
+        if ab.get("seed_agreement") is not None:
+            ax.axhline(ab["seed_agreement"], color="0.45", ls=":", lw=1.2,
+                       label=f"paper's line: 1 - seed disagreement "
+                       f"{100 * ab['seed_agreement']:.0f} %")
         ax.set_xticks(x)
         ax.set_xticklabels(["no causal" if c["k"] == 0 else
                             f"{c['k']}: +{c['features'][-1]}" for c in curve],
                            rotation=35, ha="right", fontsize=7)
-        ax.set_ylim(0, 1.05)
+        ax.set_ylim(0, 1.38)  # the legend sits above the bars
+        ax.set_yticks(np.linspace(0.0, 1.0, 6))
         ax.set_ylabel("classification accuracy", fontsize=8)
-        ax.set_title(f"{task}: {ab['n_classified']} generated objects", fontsize=9)
-        ax.legend(fontsize=7, loc="lower right")
+        ax.set_title(f"{task}: {ab['n_objects']} generated objects, "
+                     f"{len(ab['seeds'])} seeds", fontsize=9)
+        ax.legend(fontsize=6, loc="upper center", ncol=2, frameon=False)
         ax.tick_params(axis="y", labelsize=7)
-    fig.suptitle("Accuracy on generated objects against the causal features checked\n(most "
-                 "influential first; dashed: 1 - seed disagreement)", fontsize=9)
+    fig.suptitle("Accuracy (per rollout) on generated objects against the causal features "
+                 "checked\n(most influential first; solid: Ours from pixels, hatched: measured "
+                 "values; dashed: best possible under seed noise)", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, format="png")
     return path

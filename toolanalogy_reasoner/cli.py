@@ -130,11 +130,12 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 
 def _cmd_select(args: argparse.Namespace) -> int:
-    from toolanalogy_reasoner.pipeline import execute, select
+    from toolanalogy_reasoner.pipeline import DEFAULT_METHOD, execute, select
 
     log = None if args.json else (lambda line: print(f"  observed {line}", flush=True))
     selection = select(args.model, task=args.task, objects=args.objects or None,
-                       seed=args.seed, method=args.method, complete=args.complete,
+                       seed=args.seed, method=args.method or DEFAULT_METHOD,
+                       complete=args.complete,
                        vlm=None if args.no_vlm else "auto", log=log)
     if args.execute:
         selection = execute(selection, log=None if args.json else print)
@@ -161,8 +162,11 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         print(f"wrote {write_report(args.out)} and the plots")
         return 0
     given = {k: getattr(args, k) for k in ("seeds", "gt_seeds", "train_seeds", "joint_cap",
-                                            "generated", "generated_seeds")
+                                            "generated_seeds", "generated_observed",
+                                            "classifier")
              if getattr(args, k) is not None}
+    if args.generated is not None:
+        given.update(_parse_generated(args.generated))
     given.update(tasks=tuple(t.strip() for t in args.tasks.split(",") if t.strip()),
                  workers=args.workers, store=args.store)
     if args.methods:
@@ -178,6 +182,32 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             cells.append(f"{key} {value}")
         print(f"{task}: {', '.join(cells)}")
     return 0
+
+
+def _parse_generated(text: str) -> dict[str, object]:
+    """``--generated``: ``N`` for every task, or ``task=N,...`` (with an optional bare ``N``
+    for the tasks not named)."""
+    from toolanalogy_reasoner.bench import BenchError
+
+    out: dict[str, object] = {}
+    per_task: dict[str, int] = {}
+    for item in (t.strip() for t in text.split(",")):
+        if not item:
+            continue
+        task, sep, count = item.partition("=")
+        try:
+            value = int(count if sep else task)
+        except ValueError:
+            raise BenchError(
+                f"--generated {text!r}: expected N or task=N,... (e.g. 1000 or "
+                f"pull=1000,scoop=200,reach=1000)") from None
+        if sep:
+            per_task[task.strip()] = value
+        else:
+            out["generated"] = value
+    if per_task:
+        out["generated_by_task"] = per_task
+    return out
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -295,7 +325,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="scene seed for observing (and executing) the objects (default 0)")
     p.add_argument("--objects", nargs="+", default=None, metavar="NAME",
                    help="only these candidates (default: the task's library objects)")
-    p.add_argument("--method", default="sequential", choices=["sequential", "fast"],
+    p.add_argument("--method", default=None, choices=["sequential", "fast"],
                    help="classifier optimiser (default sequential, the paper's search; fast is "
                    "the precomputed lattice)")
     p.add_argument("--complete", action="store_true",
@@ -334,11 +364,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--store", default=None, metavar="PATH",
                    help="result store (default ~/.cache/toolanalogy/sweeps.sqlite, shared "
                    "with `toolanalogy gt` and `toolanalogy train`)")
-    p.add_argument("--generated", type=int, default=None, metavar="N",
+    p.add_argument("--generated", default=None, metavar="N|TASK=N,...",
                    help="generated objects per task for the ablation (default 1000, the "
-                   "paper's; --quick 6; 0 skips it)")
+                   "paper's; --quick 6; 0 skips it); per task: pull=1000,scoop=200,reach=1000")
     p.add_argument("--generated-seeds", type=int, default=None, metavar="N",
-                   help="rollouts per generated object (default 3; --quick 2)")
+                   help="rollouts per generated object, for its label and the ceiling "
+                   "(default 2)")
+    p.add_argument("--generated-observed", type=int, default=None, metavar="N",
+                   help="generated objects Ours also observes and classifies from pixels "
+                   "(default 200; every one is checked with its measured values)")
+    p.add_argument("--classifier", choices=("sequential", "fast"), default=None,
+                   help="Ours' Chamfer optimiser (default: the one `toolanalogy select` uses)")
     p.add_argument("--gt-seeds", type=int, default=None, metavar="N",
                    help="rollouts per library object for its label (default 10; --quick 3)")
     p.add_argument("--train-seeds", type=int, default=None, metavar="N",
