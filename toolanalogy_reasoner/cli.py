@@ -86,7 +86,7 @@ def _cmd_gt(args: argparse.Namespace) -> int:
     from toolanalogy_reasoner.sweeps import LocalProcessExecutor, SerialExecutor
 
     out = pathlib.Path(args.out) if args.out else pathlib.Path(".")
-    store = args.store or (out / "sweeps.sqlite" if args.out else DEFAULT_STORE)
+    store = args.store or DEFAULT_STORE
     if args.workers is not None and args.workers < 0:
         from toolanalogy_reasoner.errors import SweepError
 
@@ -210,6 +210,16 @@ def _parse_generated(text: str) -> dict[str, object]:
     return out
 
 
+def _add_sweep_options(p: argparse.ArgumentParser) -> None:
+    """The options every simulating command shares: workers, the result store, progress."""
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="worker processes (default: all CPUs; 0 runs in this process)")
+    p.add_argument("--store", default=None, metavar="PATH",
+                   help="result store (default ~/.cache/toolanalogy/sweeps.sqlite, shared by "
+                   "`gt`, `train` and `bench`, so each reuses the others' rollouts)")
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="toolanalogy",
@@ -266,14 +276,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--first-seed", type=int, default=0, help="first seed (default 0)")
     p.add_argument("--out", default=None, metavar="DIR",
                    help="folder for gt_<task>.json / .md (default: the current folder)")
-    p.add_argument("--store", default=None, metavar="PATH",
-                   help="result store (default DIR/sweeps.sqlite with --out, else "
-                   "~/.cache/toolanalogy/sweeps.sqlite)")
-    p.add_argument("--workers", type=int, default=None, metavar="N",
-                   help="worker processes (default: all CPUs; 0 runs in this process)")
     p.add_argument("--objects", nargs="+", default=None, metavar="NAME",
                    help="only these library objects (default: all of the task)")
-    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    _add_sweep_options(p)
     p.set_defaults(func=_cmd_gt)
     p = sub.add_parser(
         "train",
@@ -298,13 +303,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="most joint-grid settings of the causal features (default 48; 0: none)")
     p.add_argument("--seed", type=int, default=0,
                    help="seed of the permutation test and the joint-grid sample (default 0)")
-    p.add_argument("--workers", type=int, default=None, metavar="N",
-                   help="worker processes (default: all CPUs; 0 runs in this process)")
-    p.add_argument("--store", default=None, metavar="PATH",
-                   help="result store (default ~/.cache/toolanalogy/sweeps.sqlite)")
     p.add_argument("--out", required=True, metavar="MODEL_JSON", help="model file to write")
     p.add_argument("--json", action="store_true", help="print the model as JSON")
-    p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
+    _add_sweep_options(p)
     p.set_defaults(func=_cmd_train)
 
     p = sub.add_parser(
@@ -359,11 +360,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true",
                    help="small counts for CI (2 seeds, 3 ground-truth seeds, 4 training seeds "
                    "x 4 edit values, 6 generated objects); a few minutes per task")
-    p.add_argument("--workers", type=int, default=None, metavar="N",
-                   help="worker processes (default: all CPUs; 0 runs in this process)")
-    p.add_argument("--store", default=None, metavar="PATH",
-                   help="result store (default ~/.cache/toolanalogy/sweeps.sqlite, shared "
-                   "with `toolanalogy gt` and `toolanalogy train`)")
     p.add_argument("--generated", default=None, metavar="N|TASK=N,...",
                    help="generated objects per task for the ablation (default 1000, the "
                    "paper's; --quick 6; 0 skips it); per task: pull=1000,scoop=200,reach=1000")
@@ -387,7 +383,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "gt_object (default all)")
     p.add_argument("--report-only", action="store_true",
                    help="only rebuild DIR/results.md and the plots from DIR's JSON files")
-    p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
+    _add_sweep_options(p)
     p.set_defaults(func=_cmd_bench)
     return parser
 
