@@ -657,3 +657,14 @@ def test_the_code_fingerprint_ignores_layout_and_docs_but_not_code(tmp_path):
     base = fingerprint('"""Doc."""\ndef f(x):\n    """Doc."""\n    return x + 1\n')
     assert fingerprint("def f(x):  # a comment\n\n    return (x +\n            1)\n") == base
     assert fingerprint("def f(x):\n    return x + 2\n") != base
+
+
+def test_executor_for_reads_a_workers_count_like_every_command():
+    from toolanalogy_reasoner.sweeps import executor_for
+
+    assert isinstance(executor_for(0), SerialExecutor)
+    pool = executor_for(2)
+    assert isinstance(pool, LocalProcessExecutor) and pool.n_workers == 2
+    for bad in (-1, True, 1.5):
+        with pytest.raises(SweepError, match="workers must be an int >= 0"):
+            executor_for(bad)

@@ -102,6 +102,7 @@ from toolanalogy_reasoner import ground_truth as _ground_truth
 from toolanalogy_reasoner import pipeline as _pipeline
 from toolanalogy_reasoner.errors import ReasonerError
 from toolanalogy_reasoner.ranking import rank_candidates
+from toolanalogy_reasoner.sweeps import executor_for
 
 __all__ = [
     "METHOD_COLUMNS",
@@ -1007,7 +1008,7 @@ def run_benchmark(config: BenchConfig, out: str | os.PathLike[str], *, progress:
                                "machine": {"cpus": os.cpu_count(),
                                            "platform": platform.platform(),
                                            "python": platform.python_version()}}
-    with _executor(config.workers) as executor:
+    with executor_for(config.workers) as executor:
         for task in config.tasks:
             t_task = time.perf_counter()
             stage: dict[str, float] = {}
@@ -1138,12 +1139,6 @@ def write_report(out: str | os.PathLike[str]) -> pathlib.Path:
     path.write_text(results_markdown(results, details, plots))
     return path
 
-
-def _executor(workers: int | None) -> Any:
-    """The sweep executor: a local process pool, or this process with ``workers=0``."""
-    from toolanalogy_reasoner.sweeps import LocalProcessExecutor, SerialExecutor
-
-    return SerialExecutor() if workers == 0 else LocalProcessExecutor(n_workers=workers)
 
 
 def _json_safe(value: Any) -> Any:

@@ -83,16 +83,11 @@ def _cmd_gt(args: argparse.Namespace) -> int:
     import pathlib
 
     from toolanalogy_reasoner.ground_truth import DEFAULT_STORE, ground_truth, save_ground_truth
-    from toolanalogy_reasoner.sweeps import LocalProcessExecutor, SerialExecutor
+    from toolanalogy_reasoner.sweeps import executor_for
 
     out = pathlib.Path(args.out) if args.out else pathlib.Path(".")
     store = args.store or DEFAULT_STORE
-    if args.workers is not None and args.workers < 0:
-        from toolanalogy_reasoner.errors import SweepError
-
-        raise SweepError(f"--workers must be >= 0 (0 runs in this process), got {args.workers}")
-    executor = (SerialExecutor() if args.workers == 0
-                else LocalProcessExecutor(n_workers=args.workers))
+    executor = executor_for(args.workers)
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     with executor:
         gt = ground_truth(args.task, seeds=seeds, objects=args.objects or None, store=store,

@@ -51,6 +51,7 @@ import numpy as np
 
 from toolanalogy_reasoner.errors import ReasonerError
 from toolanalogy_reasoner.ranking import rank_candidates
+from toolanalogy_reasoner.sweeps import executor_for
 from toolanalogy_reasoner.sweeps.code_version import task_code_version
 
 __all__ = [
@@ -903,16 +904,6 @@ def _joint_levels(data: _FeatureData, rng_: Any) -> list[float]:
     return tested[max(i - 1, 0):j + 2]
 
 
-def _make_executor(workers: int | None) -> Any:
-    from toolanalogy_reasoner.sweeps import LocalProcessExecutor, SerialExecutor
-
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
-                                or workers < 0):
-        raise PipelineError(f"workers must be an int >= 0 (0 runs in this process), got "
-                            f"{workers!r}")
-    return SerialExecutor() if workers == 0 else LocalProcessExecutor(n_workers=workers)
-
-
 def train(
     task: str,
     *,
@@ -1022,7 +1013,7 @@ def train(
     code_version = task_code_version(task) if rollout_fn is None else None
     with contextlib.ExitStack() as stack:
         if executor is None:
-            executor = stack.enter_context(_make_executor(workers))
+            executor = stack.enter_context(executor_for(workers))
         runner = _Runner(env_id, range(seeds), store, executor, rollout_fn, code_version,
                          progress)
         runner.run(cfs.tools())

@@ -26,6 +26,7 @@ from toolanalogy_reasoner.sweeps.executors import (
     SerialExecutor,
     WorkerContext,
     execute_job,
+    executor_for,
 )
 from toolanalogy_reasoner.sweeps.runner import (
     Job,
@@ -60,6 +61,7 @@ __all__ = [
     "WorkerContext",
     "default_code_version",
     "execute_job",
+    "executor_for",
     "grid",
     "result_key",
     "run_sweep",

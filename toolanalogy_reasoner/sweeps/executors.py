@@ -39,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from toolanalogy_reasoner.errors import ExecutorError, MissingDependencyError
+from toolanalogy_reasoner.errors import ExecutorError, MissingDependencyError, SweepError
 from toolanalogy_reasoner.sweeps.store import _jsonable
 
 __all__ = [
@@ -51,6 +51,7 @@ __all__ = [
     "SerialExecutor",
     "WorkerContext",
     "execute_job",
+    "executor_for",
 ]
 
 _PARENT_POLL = 0.5  # [s] how often a worker checks that the sweep process is still alive
@@ -551,3 +552,20 @@ class RayExecutor(Executor):
         if self._owns_ray and self._ray.is_initialized():
             self._ray.shutdown()
         self._owns_ray = False
+
+
+def executor_for(workers: int | None) -> Executor:
+    """The executor a ``workers`` count asks for, as every command's ``--workers`` reads it.
+
+    Args:
+        workers: None: a process pool over all CPUs; 0: this process (:class:`SerialExecutor`);
+            N >= 1: a pool of N worker processes.
+
+    Raises:
+        SweepError: ``workers`` is not an int >= 0.
+    """
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
+                                or workers < 0):
+        raise SweepError(f"workers must be an int >= 0 (0 runs in this process), got "
+                         f"{workers!r}")
+    return SerialExecutor() if workers == 0 else LocalProcessExecutor(n_workers=workers)
