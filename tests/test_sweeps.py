@@ -9,6 +9,7 @@ real subprocess and SIGKILLs it halfway.
 
 from __future__ import annotations
 
+import concurrent.futures as cf
 import dataclasses
 import json
 import os
@@ -395,6 +396,38 @@ def test_a_worker_that_dies_is_replaced_and_only_its_own_job_fails(
         assert sorted(r.seed for r in store.rows()) == list(range(6))
     # Only the job running beside the crash may run again (the pool stops every worker).
     assert sum(exec_log(exec_log_path).values()) <= 6 + 1
+
+
+class _SubmitAfterCrashExecutor(LocalProcessExecutor):
+    """Holds each submit after a crash job until that job has broken the pool.
+
+    This forces the race seen in CI: a worker dies between one wait and the next submit.
+    """
+
+    def _new_pool(self, payload, n_jobs):
+        pool = super()._new_pool(payload, n_jobs)
+        real_submit, crashes = pool.submit, []
+
+        def submit(fn, spec):
+            cf.wait(crashes)
+            future = real_submit(fn, spec)
+            if spec.task == "crash":
+                crashes.append(future)
+            return future
+
+        pool.submit = submit
+        return pool
+
+
+def test_a_worker_death_between_submissions_is_survived(tmp_path):
+    tool = box_tool("a")
+    jobs = [Job("box-push", tool, None, s) for s in range(5)]
+    jobs.insert(1, Job("crash", tool, None, 0))
+    with pytest.raises(JobFailedError, match="1 of 6 rollouts failed") as info:
+        sweep(jobs, tmp_path / "s.sqlite", _SubmitAfterCrashExecutor(n_workers=2))
+    assert [f.job.task for f in info.value.failures] == ["crash"]
+    with ResultStore(tmp_path / "s.sqlite") as store:
+        assert sorted(r.seed for r in store.rows()) == list(range(5))
 
 
 def test_an_unpicklable_rollout_fn_gives_a_clear_error(tmp_path):

@@ -404,8 +404,14 @@ class LocalProcessExecutor(Executor):
                 in_flight: dict[cf.Future, JobSpec] = {}
                 while not broken and (pending or in_flight):
                     while pending and len(in_flight) < window:
-                        spec = pending.popleft()
-                        in_flight[pool.submit(_run_in_pool_worker, spec)] = spec
+                        try:
+                            future = pool.submit(_run_in_pool_worker, pending[0])
+                        except BrokenProcessPool:  # a worker died since the last wait
+                            broken = True
+                            break
+                        in_flight[future] = pending.popleft()
+                    if broken:
+                        break
                     done, _ = cf.wait(in_flight, return_when=cf.FIRST_COMPLETED)
                     for future in done:
                         spec = in_flight.pop(future)
@@ -564,8 +570,8 @@ def executor_for(workers: int | None) -> Executor:
     Raises:
         SweepError: ``workers`` is not an int >= 0.
     """
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
-                                or workers < 0):
-        raise SweepError(f"workers must be an int >= 0 (0 runs in this process), got "
-                         f"{workers!r}")
+    if workers is not None and (
+        isinstance(workers, bool) or not isinstance(workers, int) or workers < 0
+    ):
+        raise SweepError(f"workers must be an int >= 0 (0 runs in this process), got {workers!r}")
     return SerialExecutor() if workers == 0 else LocalProcessExecutor(n_workers=workers)
