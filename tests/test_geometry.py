@@ -22,6 +22,7 @@ from toolanalogy_reasoner.geometry import (
     batch_chamfer,
     chamfer_distance,
     facing_mask,
+    foreshortened_mask,
     icp,
     invert,
     pca_candidates,
@@ -138,6 +139,23 @@ def test_visibility_keeps_the_side_that_faces_the_camera():
     seen = visible_mask(pts, nrm, cam, pixel=0.01)
     assert np.all(np.einsum("ij,ij->i", nrm[seen], cam - pts[seen]) > 0)
     assert 0.3 < seen.mean() < 0.55
+
+
+def test_foreshortening_keeps_facing_points_in_proportion_to_the_cosine():
+    # A far camera along (1, 0, 1) sees the box's top and +x faces at 45 deg (cos 0.71) and
+    # rotated to (3, 0, 1), the +x face at 18 deg (cos 0.95) and the top at 72 deg (cos 0.32).
+    box = trimesh.creation.box((0.2, 0.2, 0.2))
+    pts, nrm = sample_surface(box, 20000, np.random.default_rng(7))
+    for direction in ([1.0, 0.0, 1.0], [3.0, 0.0, 1.0]):
+        d = np.asarray(direction) / np.linalg.norm(direction)
+        cam = 1000.0 * d  # far away: the same angle over each face
+        kept = foreshortened_mask(pts, nrm, cam)
+        assert not np.any(kept & ~facing_mask(pts, nrm, cam))  # never a back face
+        for axis in (0, 2):
+            face = nrm[:, axis] > 0.99
+            assert kept[face].mean() == pytest.approx(d[axis], abs=0.03)
+    # Deterministic: the thresholds come from the sample index, not from global randomness.
+    assert np.array_equal(foreshortened_mask(pts, nrm, cam), foreshortened_mask(pts, nrm, cam))
 
 
 def test_synthetic_view_hides_parts_behind_others():

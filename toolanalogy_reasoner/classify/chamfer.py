@@ -66,6 +66,10 @@ where ``o`` runs over the observed points and ``v`` over the model points that c
   for each convex part's own far side, which is most of what a single view misses on sticks,
   spoons and boxes; the rarer occlusion of one part by another is ignored because a z-buffer
   over a few hundred samples would leak through its gaps and cost more than it corrects.
+  The facing points are then thinned by foreshortening (``FitConfig.foreshortening``): each
+  is kept with probability ``cos`` of the angle between its normal and the line of sight, as
+  a camera's pixels sample a surface, so a face seen edge-on (a blade's 4 cm side) is not
+  counted as missing for the few points the observation has on it.
 * **camera and depth image known** (``visibility=DepthVisibility(...)``): the model points
   that also pass a test against the observed depth image, i.e. are not behind what the
   camera saw there. This covers self-occlusion exactly and occlusion by other objects (a part
@@ -117,6 +121,7 @@ from toolanalogy_reasoner.geometry.chamfer import (
     GeometryError,
     as_cloud,
     facing_mask,
+    foreshortened_mask,
     sample_surface,
     subsample,
 )
@@ -211,6 +216,13 @@ class FitConfig:
             :func:`~toolanalogy_reasoner.geometry.icp`'s ``surfel_radius``), not to the
             nearest sample: a 1500-point model of a 60 cm stick has samples about 1 cm apart,
             and that spacing, not the fit, would dominate the cost.
+        foreshortening: With a known camera, thin the model's facing points by
+            foreshortening (keep-probability ``cos`` of the angle between normal and line of
+            sight, :func:`~toolanalogy_reasoner.geometry.foreshortened_mask`) before the
+            model-to-observation term: a camera gives a face seen edge-on few pixels, so the
+            observation has few points there, and evenly spread model samples would count that
+            face as missing. Measured on the 30 held-out pull sticks: the largest causal error
+            fell from 1.31 to 0.68 sweep steps (a second draw of 30: 3.47 to 1.27).
         fast_refine_steps: The same refinement for the fast optimiser (live edits cost time,
             so it takes fewer steps).
         seed: Seed of every Generator the fit uses (subsampling and surface sampling).
@@ -255,6 +267,7 @@ class FitConfig:
     start_step: float = 0.2
     fast_refine_steps: tuple[float, ...] = (0.1, 0.04)
     surfels: bool = True
+    foreshortening: bool = True
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -492,7 +505,8 @@ class _Problem:
                      target_tree=self.tree, evaluate_final=False, metric=self.config.metric,
                      point_weight=self.config.point_weight,
                      reverse_points=self.config.reverse_points, visibility=self.visibility,
-                     fixed_z=self.pin(cand), surfel_radius=self.surfel(cand))
+                     fixed_z=self.pin(cand), surfel_radius=self.surfel(cand),
+                     foreshorten=self.config.foreshortening)
         if self.trace is not None:
             self.trace.append((cand.sliders, result.chamfer))
         return result.chamfer, result.transform
@@ -520,7 +534,8 @@ class _Problem:
         if self.reverse > 0:
             if self.camera is not None:
                 cam_model = inv[:3, :3] @ self.camera + inv[:3, 3]
-                keep = facing_mask(pts, nrm, cam_model)
+                keep = (foreshortened_mask if self.config.foreshortening else facing_mask)(
+                    pts, nrm, cam_model)
                 if self.visibility is not None and keep.any():
                     where = np.flatnonzero(keep)
                     world = pts[where] @ transform[:3, :3].T + transform[:3, 3]
@@ -847,7 +862,8 @@ class ChamferClassifier:
                        metric=self.config.metric, point_weight=self.config.point_weight,
                        reverse_points=reverse, evaluate_final=final,
                        visibility=problem.visibility, fixed_z=problem.pin(source),
-                       surfel_radius=problem.surfel(source))
+                       surfel_radius=problem.surfel(source),
+                       foreshorten=self.config.foreshortening)
         problem.evaluations += 1
         return result.chamfer, result.transform
 

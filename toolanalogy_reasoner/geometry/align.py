@@ -34,7 +34,12 @@ from typing import NamedTuple
 import numpy as np
 from scipy.spatial import cKDTree
 
-from toolanalogy_reasoner.geometry.chamfer import GeometryError, as_cloud, facing_mask
+from toolanalogy_reasoner.geometry.chamfer import (
+    GeometryError,
+    as_cloud,
+    facing_mask,
+    foreshortened_mask,
+)
 
 __all__ = [
     "MODES",
@@ -277,6 +282,7 @@ def icp(
     visibility: Callable[[np.ndarray], np.ndarray] | None = None,
     fixed_z: FixedZ = None,
     surfel_radius: float | None = None,
+    foreshorten: bool = False,
 ) -> Alignment:
     """Trimmed, two-way ICP from ``init``, point-to-point or point-to-plane.
 
@@ -332,6 +338,10 @@ def icp(
             exceeds the radius. A sparse model then no longer puts a floor of about half its
             sample spacing under the cost, which would hide the few-millimetre differences
             between slider settings; a point beyond a part's edge still counts in full.
+        foreshorten: With ``camera``, thin the facing source points by foreshortening
+            (:func:`~toolanalogy_reasoner.geometry.foreshortened_mask`, keep-probability
+            ``cos`` of the angle to the line of sight) before the source-to-target pairs, so
+            faces seen edge-on weigh as little as the few pixels a camera gives them.
 
     Returns:
         The :class:`Alignment`.
@@ -368,7 +378,7 @@ def icp(
     s_tree = source_tree or cKDTree(src)
     t_tree = target_tree if target_tree is not None or source_to_target == 0 else cKDTree(tgt)
     cam = None if camera is None else _View(np.asarray(camera, dtype=np.float64).reshape(3),
-                                            visibility)
+                                            visibility, foreshorten)
     best_residual, best_transform = np.inf, transform
     previous = np.inf
     converged = False
@@ -468,10 +478,12 @@ def _plane_step(transform: np.ndarray, p: np.ndarray, n: np.ndarray, q: np.ndarr
 
 
 class _View(NamedTuple):
-    """The camera: its position (3,) in the target frame and an optional occlusion test."""
+    """The camera: its position (3,) in the target frame, an optional occlusion test, and
+    whether facing points are thinned by foreshortening (:func:`foreshortened_mask`)."""
 
     position: np.ndarray
     test: Callable[[np.ndarray], np.ndarray] | None = None
+    foreshorten: bool = False
 
 
 def _visible(transform: np.ndarray, src: np.ndarray, normals: np.ndarray | None,
@@ -479,7 +491,7 @@ def _visible(transform: np.ndarray, src: np.ndarray, normals: np.ndarray | None,
     if cam is None or normals is None:
         return np.ones(len(src), dtype=bool)
     cam_src = (cam.position - transform[:3, 3]) @ transform[:3, :3]
-    mask = facing_mask(src, normals, cam_src)
+    mask = (foreshortened_mask if cam.foreshorten else facing_mask)(src, normals, cam_src)
     if cam.test is not None and mask.any():
         where = np.flatnonzero(mask)
         mask[where] = np.asarray(cam.test(src[where] @ transform[:3, :3].T + transform[:3, 3]),
@@ -593,6 +605,7 @@ def align(
     visibility: Callable[[np.ndarray], np.ndarray] | None = None,
     fixed_z: FixedZ = None,
     surfel_radius: float | None = None,
+    foreshorten: bool = False,
 ) -> Alignment:
     """PCA initial alignment, then ICP from the best few starts; the best result by Chamfer.
 
@@ -607,7 +620,7 @@ def align(
     s_tree = source_tree or cKDTree(src)
     t_tree = target_tree or cKDTree(tgt)
     cam = None if camera is None else _View(np.asarray(camera, dtype=np.float64).reshape(3),
-                                            visibility)
+                                            visibility, foreshorten)
     candidates = pca_candidates(src, tgt, mode=mode, tilts=tilts, fixed_z=fixed_z)
     scored: list[tuple[float, int, np.ndarray]] = []
     for init in candidates:
@@ -622,7 +635,8 @@ def align(
                      source_normals=source_normals, camera=camera, source_tree=s_tree,
                      target_tree=t_tree, metric=metric, point_weight=point_weight,
                      reverse_points=reverse_points, evaluate_final=evaluate_final,
-                     visibility=visibility, fixed_z=fixed_z, surfel_radius=surfel_radius)
+                     visibility=visibility, fixed_z=fixed_z, surfel_radius=surfel_radius,
+                     foreshorten=foreshorten)
         if best is None or result.chamfer < best.chamfer:
             best = result
     assert best is not None

@@ -12,8 +12,9 @@ candidate-to-target direction.
 
 A single depth view sees only part of an object. :func:`facing_mask` and :func:`visible_mask`
 give a render-free estimate of which model points a camera would see (normals that face the
-camera, optionally followed by a point-splat z-buffer for occlusion between parts), and
-:func:`synthetic_view` uses them to make a partial cloud of a mesh for tests and benchmarks.
+camera, optionally followed by a point-splat z-buffer for occlusion between parts);
+:func:`foreshortened_mask` thins the facing points the way a camera's pixels sample a surface,
+and :func:`synthetic_view` uses them to make a partial cloud of a mesh for tests and benchmarks.
 With the observed depth image at hand, :class:`DepthVisibility` tests visibility against it,
 which also covers occlusion by other objects.
 
@@ -41,6 +42,7 @@ __all__ = [
     "chamfer_distance",
     "directed_distances",
     "facing_mask",
+    "foreshortened_mask",
     "sample_surface",
     "subsample",
     "synthetic_view",
@@ -300,6 +302,37 @@ def facing_mask(points: np.ndarray, normals: np.ndarray, camera: np.ndarray) -> 
     """
     cam = np.asarray(camera, dtype=np.float64).reshape(3)
     return np.einsum("ij,ij->i", normals, cam[None, :] - points) > 0.0
+
+
+_GOLDEN = 0.6180339887498949  # 1/phi: the most evenly spread additive sequence mod 1
+
+
+def foreshortened_mask(points: np.ndarray, normals: np.ndarray, camera: np.ndarray) -> np.ndarray:
+    """Facing points (n,) bool, thinned so that they sample the surface as a camera does.
+
+    A camera's pixels cover a surface patch in proportion to ``cos(theta)``, the cosine between
+    the patch's normal and the line of sight: a face seen at a grazing angle gets few pixels, so
+    few observed points. Surface samples spread evenly over the area would over-count such a
+    face against a single view (measured on the pull held-out sticks: the blade's side faces,
+    4 cm tall and seen edge-on, pulled the fitted blade up to 1.3 sweep steps short). Here
+    sample ``i`` is kept when ``u_i < cos(theta_i)``, with ``u_i = frac(i / phi)`` a fixed,
+    evenly spread sequence over the sample index: deterministic, no Generator needed, and a
+    random surface sample's index carries no position, so the kept points are an unbiased
+    ``cos``-weighted subset. The ``1/d^2`` pixel-density factor of distance is left out: with
+    it the held-out errors were larger (max 1.07 and 1.0 steps for ``1/d^2`` and ``1/d``
+    against 0.68 without), as the close-up camera keeps distances within a small range.
+
+    Args:
+        points: (n, 3) [m], in the camera's frame of reference (any frame ``camera`` is in).
+        normals: (n, 3) unit outward normals.
+        camera: Camera position (3,) [m].
+    """
+    cam = np.asarray(camera, dtype=np.float64).reshape(3)
+    ray = cam[None, :] - points
+    dist = np.linalg.norm(ray, axis=1)
+    cos = np.einsum("ij,ij->i", normals, ray) / np.maximum(dist, 1e-12)
+    threshold = (np.arange(len(points)) * _GOLDEN) % 1.0
+    return (cos > 0.0) & (threshold < cos)
 
 
 def visible_mask(points: np.ndarray, normals: np.ndarray, camera: np.ndarray, *,
