@@ -28,6 +28,7 @@ from toolanalogy_reasoner.editing import (
     contact_gaps,
     edit,
     editability_report,
+    edited_mesh,
     feature_from_request,
     features_for,
     generic_features,
@@ -397,3 +398,28 @@ def test_reach_measures_agree_with_the_librarys_ground_truth(tools):
         for name, feature in feats.items():
             assert feature.measure(tool) == pytest.approx(truth[name], rel=1e-6, abs=1e-9), \
                 (tool.name, name)
+
+
+@pytest.mark.parametrize("name", ["hockey_stick", "wooden_spoon", "step_box"])
+def test_edited_mesh_is_the_edited_tools_surface(name):
+    """The search's cheap path (no Tool built) gives exactly the edited tool's vertices and
+    faces, for single and combined edits of every feature, and refuses what edit() refuses."""
+    tool = make_tool(name)
+    table = features_for(tool)
+    rng = np.random.default_rng(3)
+    geometric = [f for f in table.values() if f.kind == "geometric"]
+    settings = [[(f, s)] for f in geometric for s in (-1.0, 0.5)]
+    settings += [[(f, float(rng.uniform(-1, 1))) for f in geometric[:4]] for _ in range(5)]
+    for items in settings:
+        try:
+            edited = edit(tool, dict(items))
+        except ReasonerError as exc:
+            with pytest.raises(type(exc)):
+                edited_mesh(tool, items)
+            continue
+        mesh = edited_mesh(tool, items)
+        assert np.array_equal(mesh.faces, edited.mesh.faces)
+        assert np.array_equal(mesh.vertices, edited.mesh.vertices)
+    # A mass edit leaves the surface as it is.
+    mass = next(f for f in table.values() if f.operation == "mass")
+    assert edited_mesh(tool, [(mass, 0.5)]) is tool.mesh

@@ -254,12 +254,6 @@ def _draw_held_out(model, table, rng):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason=(
-    "known open problem (issue 5): suitability agreement 26/30 and no mass lower bound above "
-    "the truth (measured 2026-12-12), but 3/30 sticks keep one causal value just over one "
-    "sweep step (1.08-1.31 steps: tool 13, a blade folded back 170 deg along a shorter shaft, "
-    "a real second minimum of the Chamfer cost; tools 0 and 28, blade_length); see "
-    "docs/status.md"))
 def test_held_out_edited_tools_are_recovered_and_judged_like_the_simulator(pull_training):
     """30 edited hockey sticks, sliders drawn here: the classifier sees each one only through
     one depth view and a lift, recovers every causal value within one sweep step, and its

@@ -46,6 +46,12 @@ Fitting, step by step
      fitted to their costs, and its minimum (a sub-grid slider setting) is edited live once
      and kept if it scores better.
 
+   Both optimisers score candidate *surfaces*: with the default editor each slider setting
+   is realised by :func:`~toolanalogy_reasoner.editing.edited_mesh` (the edited tool's exact
+   vertices and faces, from cached part meshes, without building the Tool's collision
+   geometry or checking its keypoints: about a third of a full edit's cost), and only the
+   winner becomes a Tool.
+
 3. **Measure and decide**: ``measure`` on the fitted tool for each causal geometric feature,
    the given mass for the mass feature; every value is checked against its working range.
 
@@ -441,10 +447,12 @@ def _format_in(value: float, lo: float, hi: float, unit: str) -> str:
 # ----------------------------------------------------------------------------- internals
 @dataclasses.dataclass
 class _Candidate:
-    """An edited tool with its sampled surface, tree and centroid (tool frame)."""
+    """An edited surface with its samples, tree and centroid (tool frame); the edited Tool
+    itself is built only when asked for (:meth:`ChamferClassifier._tool_of`)."""
 
     sliders: tuple[float, ...]
-    tool: Any
+    tool: Any  # the edited Tool, or None until built
+    mesh: Any  # its surface (a trimesh.Trimesh)
     points: np.ndarray
     normals: np.ndarray
     tree: cKDTree
@@ -524,9 +532,10 @@ class _Problem:
         moved = self.evaluate(cand, _shifted(transform, old, cand), iterations)
         return kept if kept[0] <= moved[0] else moved
 
-    def final_cost(self, tool: Any, transform: np.ndarray) -> float:
-        """The objective at ``transform`` with ``final_points`` on both sides."""
-        pts, nrm = sample_surface(tool.mesh, self.config.final_points,
+    def final_cost(self, mesh: Any, transform: np.ndarray) -> float:
+        """The objective for the surface ``mesh`` at ``transform`` with ``final_points`` on
+        both sides."""
+        pts, nrm = sample_surface(mesh, self.config.final_points,
                                   np.random.default_rng(self.config.seed + 1))
         inv = invert(transform)
         obs_model = self.final @ inv[:3, :3].T + inv[:3, 3]
@@ -608,6 +617,13 @@ def _default_editor() -> Callable[[Any, Mapping[Any, float]], Any]:
     return edit
 
 
+def _mesh_editor() -> Callable[[Any, Mapping[Any, float]], Any]:
+    """The default editor's surface alone (no Tool built): what the search scores."""
+    from toolanalogy_reasoner.editing import edited_mesh
+
+    return lambda tool, sliders: edited_mesh(tool, list(sliders.items()))
+
+
 # ----------------------------------------------------------------------------- classifier
 class ChamferClassifier:
     """Classify novel objects by fitting the source tool's causal sliders to their clouds.
@@ -644,6 +660,9 @@ class ChamferClassifier:
         self.features = table
         self.config = config
         self._edit = editor or _default_editor()
+        # With the default editor the search builds surfaces only, ~3x cheaper than Tools
+        # (no collision geometry, inertia or keypoint checks); the winner's Tool is built once.
+        self._edit_mesh = None if editor is not None else _mesh_editor()
         ranges: dict[str, tuple[float, float]] = {}
         for name, rng in working_ranges.items():
             if name not in table:
@@ -726,18 +745,40 @@ class ChamferClassifier:
     def _candidate(self, sliders: Sequence[float]) -> _Candidate | None:
         """Edit, sample and index one slider setting; None if the editor refuses it."""
         sliders = tuple(float(np.clip(s, -1.0, 1.0)) for s in sliders)
-        if self.fit_features:
+        tool = None
+        if not self.fit_features:
+            tool = self.source_tool
+            mesh = tool.mesh
+        else:
             try:
-                tool = self._edit(self.source_tool, self._sliders_map(sliders))
+                if self._edit_mesh is not None:
+                    mesh = self._edit_mesh(self.source_tool, self._sliders_map(sliders))
+                else:
+                    tool = self._edit(self.source_tool, self._sliders_map(sliders))
+                    mesh = tool.mesh
             except ReasonerError:
                 return None
-        else:
-            tool = self.source_tool
-        pts, nrm = sample_surface(tool.mesh, self.config.model_points,
+        pts, nrm = sample_surface(mesh, self.config.model_points,
                                   np.random.default_rng(self.config.seed))
-        radius = math.sqrt(float(tool.mesh.area) / (math.pi * len(pts)))
-        return _Candidate(sliders, tool, pts, nrm, cKDTree(pts), pts.mean(axis=0),
-                          np.asarray(tool.mesh.vertices, dtype=np.float64), radius)
+        radius = math.sqrt(float(mesh.area) / (math.pi * len(pts)))
+        return _Candidate(sliders, tool, mesh, pts, nrm, cKDTree(pts), pts.mean(axis=0),
+                          np.asarray(mesh.vertices, dtype=np.float64), radius)
+
+    def _tool_of(self, cand: _Candidate) -> Any:
+        """The candidate's edited Tool, built on first use.
+
+        Raises:
+            ClassificationError: The editor refuses to build a Tool from a surface it made
+                (an edit that only fails the Tool's own checks, e.g. a keypoint off the mesh).
+        """
+        if cand.tool is None:
+            try:
+                cand.tool = self._edit(self.source_tool, self._sliders_map(cand.sliders))
+            except ReasonerError as exc:
+                raise ClassificationError(
+                    f"the fitted sliders {cand.sliders} give a surface but no valid tool: "
+                    f"{exc}") from exc
+        return cand.tool
 
     def lattice_levels(self) -> np.ndarray:
         """Slider levels (L,) per feature of the fast optimiser's lattice (L^k <= cap)."""
@@ -836,10 +877,11 @@ class ChamferClassifier:
             best, transform, edits = self._search_fast(problem)
         else:
             best, transform, edits = self._search_sequential(problem)
-        chamfer = problem.final_cost(best.tool, transform)
+        chamfer = problem.final_cost(best.mesh, transform)
         seconds = time.perf_counter() - start
         sliders = {n: float(s) for n, s in zip(self.fit_features, best.sliders, strict=True)}
-        return FitResult(sliders, best.tool, transform, chamfer, seconds, problem.evaluations,
+        return FitResult(sliders, self._tool_of(best), transform, chamfer, seconds,
+                         problem.evaluations,
                          edits, method)
 
     def _initial(self, problem: _Problem, source: _Candidate, iterations: int | None = None,

@@ -28,6 +28,7 @@ from toolanalogy_reasoner.editing.features import (
     EditError,
     Feature,
     apply_features,
+    edited_mesh,
     part_frames,
 )
 from toolanalogy_reasoner.editing.programs import (
@@ -51,6 +52,7 @@ __all__ = [
     "FeatureSpec",
     "ToolProgram",
     "apply_features",
+    "edited_mesh",
     "contact_gaps",
     "edit",
     "editability_report",

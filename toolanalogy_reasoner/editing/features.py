@@ -76,6 +76,7 @@ __all__ = [
     "EditError",
     "Feature",
     "apply_features",
+    "edited_mesh",
     "matrix_to_rpy",
     "part_frames",
     "whole_tool_measure",
@@ -247,9 +248,14 @@ def whole_tool_measure(mesh: trimesh.Trimesh, operation: str) -> float:
 
 
 def _whole_mesh(assembly: Assembly) -> trimesh.Trimesh:
-    mesh = trimesh.util.concatenate(list(assembly.to_meshes().values()))
-    assert isinstance(mesh, trimesh.Trimesh)
-    return mesh
+    """The tool's surface [m]: its parts' meshes concatenated in part order (the vertices and
+    faces ``Tool.from_assembly`` gives), built from the shape cache."""
+    vertices, faces, offset = [], [], 0
+    for name, moved in _part_vertices(assembly).items():
+        vertices.append(moved)
+        faces.append(_shape_mesh(assembly.parts[name].shape)[1] + offset)
+        offset += len(moved)
+    return trimesh.Trimesh(np.concatenate(vertices), np.concatenate(faces), process=False)
 
 
 def _interior_angle(parent_pose: np.ndarray, child_pose: np.ndarray) -> float:
@@ -635,14 +641,49 @@ def _scaled_axes(shape: Shape, factors: Sequence[float], part: str) -> Shape:
                     "edits need a Box or MeshShape")
 
 
+_SHAPE_MESHES: dict[Shape, tuple[np.ndarray, np.ndarray]] = {}  # shape -> (vertices, faces)
+_SHAPE_MESH_CAP = 4096
+
+
+def _shape_mesh(shape: Shape) -> tuple[np.ndarray, np.ndarray]:
+    """A shape's mesh in its part frame, ``(vertices (v, 3) [m], faces (f, 3))``, cached by
+    shape (shapes are frozen dataclasses; one that cannot be hashed is not cached)."""
+    try:
+        hit = _SHAPE_MESHES.get(shape)
+    except TypeError:  # a field that does not hash (an array)
+        mesh = shape.mesh()
+        return np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces)
+    if hit is None:
+        mesh = shape.mesh()
+        hit = (np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces))
+        if len(_SHAPE_MESHES) >= _SHAPE_MESH_CAP:
+            _SHAPE_MESHES.clear()
+        _SHAPE_MESHES[shape] = hit
+    return hit
+
+
+def _part_vertices(assembly: Assembly) -> dict[str, np.ndarray]:
+    """Every part's mesh vertices (v, 3) [m] in the tool frame, in part order: the vertices
+    of ``assembly.to_meshes()``, from the shape cache."""
+    out = {}
+    for name, pose in assembly.world_transforms().items():
+        local, _ = _shape_mesh(assembly.parts[name].shape)
+        out[name] = local @ pose[:3, :3].T + pose[:3, 3]
+    return out
+
+
+def _lowest(vertices: np.ndarray) -> float:
+    return float(vertices[:, 2].min())
+
+
 def _apply_constraints(assembly: Assembly, constraints: Constraints,
                        reference: np.ndarray) -> Assembly:
     """Apply the constraints; ``reference`` is the unedited tool's bounds (2, 3) [m]."""
     for child, parent in constraints.level:
         if child not in assembly.parts or parent not in assembly.parts:
             continue
-        meshes = assembly.to_meshes()
-        dz = float(meshes[parent].bounds[0, 2] - meshes[child].bounds[0, 2])
+        vertices = _part_vertices(assembly)
+        dz = _lowest(vertices[parent]) - _lowest(vertices[child])
         if abs(dz) < 1e-12:
             continue
         parent_rot = assembly.world_transforms()[parent][:3, :3]
@@ -650,7 +691,8 @@ def _apply_constraints(assembly: Assembly, constraints: Constraints,
         node = assembly.parts[child]
         assembly = assembly.replace_part(child, offset=tuple(np.asarray(node.offset) + shift))
     if constraints.keep_floor or constraints.keep_centre:
-        bounds = _whole_mesh(assembly).bounds
+        stacked = np.concatenate(list(_part_vertices(assembly).values()))
+        bounds = np.stack([stacked.min(axis=0), stacked.max(axis=0)])
         shift = np.zeros(3)
         if constraints.keep_floor:
             shift[2] = reference[0, 2] - bounds[0, 2]
@@ -721,7 +763,7 @@ def shell_com_range(tool: Tool, part: str) -> tuple[float, float]:
     pose = assembly.world_transforms()[part]
     shape = assembly.parts[part].shape
     sign = float(np.sign(pose[2, 2]))
-    bottom = float(assembly.to_meshes()[part].bounds[0, 2])
+    bottom = _lowest(_part_vertices(assembly)[part])
     floor = float(tool.mesh.bounds[0, 2])
     if len(assembly.parts) != 1 or not isinstance(shape, Box):
         raise EditError("center_of_mass edits support single-Box tools only; this tool has "
@@ -739,7 +781,7 @@ def _realise_com(assembly: Assembly, part: str, target: float, floor: float) -> 
     assert isinstance(shape, Box)
     pose = assembly.world_transforms()[part]
     sign = float(np.sign(pose[2, 2]))
-    bottom = float(assembly.to_meshes()[part].bounds[0, 2])
+    bottom = _lowest(_part_vertices(assembly)[part])
     q = _shell_q(shape.size, target - (bottom - floor), sign)
     if abs(q) < 1e-12:
         return assembly
@@ -786,28 +828,10 @@ def _format_name(base: str, items: Sequence[tuple[Feature, float]]) -> str:
     return f"{base}[{','.join(f'{f.name}={s:+.2f}' for f, s in items)}]"
 
 
-def apply_features(tool: Tool, items: Sequence[tuple[Feature, float]]) -> Tool:
-    """Apply several features at once and return a new Tool.
-
-    Every feature sets its physical value absolutely (to ``feature.value(slider)``), so features
-    on different parameters commute. They run in a fixed order: part edits, whole-tool extents
-    (footprint, height), the top area (it rescales both footprint dimensions, so combined with
-    a footprint edit the area wins and the width:depth ratio is kept), the constraints, the
-    centre of mass, and last the mass. Two features that set the same shape parameter in the
-    same stage are refused.
-
-    Args:
-        tool: The tool to edit; geometric features need its part tree (``tool.assembly``).
-        items: ``(feature, slider)`` pairs, sliders in [-1, 1].
-
-    Returns:
-        A new tool named ``"<tool name>[feature=+0.50,...]"``, with ``metadata["edits"]``
-        giving the sliders and ``metadata["edited_from"]`` the tool's name.
-
-    Raises:
-        EditError: A slider outside [-1, 1] or not finite, a part the tool lacks, an operation
-            the part cannot do, conflicting features, or a value the shape cannot take.
-    """
+def _plan(tool: Tool, items: Sequence[tuple[Feature, float]]
+          ) -> tuple[list[tuple[Feature, float, float]], list[tuple[Feature, float, float]], float]:
+    """Checked ``(feature, slider, value)`` triples, the geometric ones in stage order, and
+    the mass [kg] of the edit."""
     resolved = []
     for feature, slider in items:
         resolved.append((feature, check_slider(feature.name, slider), feature.value(slider)))
@@ -830,12 +854,12 @@ def apply_features(tool: Tool, items: Sequence[tuple[Feature, float]]) -> Tool:
     mass = masses[-1] if masses else tool.mass
     if not (math.isfinite(mass) and mass > 0):
         raise EditError(f"mass must be a positive number of kilograms, got {mass!r}")
-    name = _format_name(tool.name, [(f, s) for f, s, _ in resolved])
-    metadata = dict(tool.metadata)
-    metadata["edited_from"] = tool.name
-    metadata["edits"] = {f.name: s for f, s, _ in resolved}
-    if not geometric:  # a physical edit only: the simulator gets another mass
-        return dataclasses.replace(tool.with_mass(mass), name=name, metadata=metadata)
+    return resolved, geometric, mass
+
+
+def _edit_part_tree(tool: Tool, resolved: Sequence[tuple[Feature, float, float]],
+                    geometric: Sequence[tuple[Feature, float, float]]) -> Assembly:
+    """The tool's part tree with the geometric edits and the constraints applied."""
     assembly = tool.assembly
     assert assembly is not None
     reference = np.asarray(tool.mesh.bounds, dtype=float)
@@ -851,6 +875,39 @@ def apply_features(tool: Tool, items: Sequence[tuple[Feature, float]]) -> Tool:
         assembly = _realise(assembly, feature, value, floor)
     if not constrained:
         assembly = _apply_constraints(assembly, constraints, reference)
+    return assembly
+
+
+def apply_features(tool: Tool, items: Sequence[tuple[Feature, float]]) -> Tool:
+    """Apply several features at once and return a new Tool.
+
+    Every feature sets its physical value absolutely (to ``feature.value(slider)``), so features
+    on different parameters commute. They run in a fixed order: part edits, whole-tool extents
+    (footprint, height), the top area (it rescales both footprint dimensions, so combined with
+    a footprint edit the area wins and the width:depth ratio is kept), the constraints, the
+    centre of mass, and last the mass. Two features that set the same shape parameter in the
+    same stage are refused.
+
+    Args:
+        tool: The tool to edit; geometric features need its part tree (``tool.assembly``).
+        items: ``(feature, slider)`` pairs, sliders in [-1, 1].
+
+    Returns:
+        A new tool named ``"<tool name>[feature=+0.50,...]"``, with ``metadata["edits"]``
+        giving the sliders and ``metadata["edited_from"]`` the tool's name.
+
+    Raises:
+        EditError: A slider outside [-1, 1] or not finite, a part the tool lacks, an operation
+            the part cannot do, conflicting features, or a value the shape cannot take.
+    """
+    resolved, geometric, mass = _plan(tool, items)
+    name = _format_name(tool.name, [(f, s) for f, s, _ in resolved])
+    metadata = dict(tool.metadata)
+    metadata["edited_from"] = tool.name
+    metadata["edits"] = {f.name: s for f, s, _ in resolved}
+    if not geometric:  # a physical edit only: the simulator gets another mass
+        return dataclasses.replace(tool.with_mass(mass), name=name, metadata=metadata)
+    assembly = _edit_part_tree(tool, resolved, geometric)
     extras = {k: tuple(float(c) for c in v) for k, v in tool.keypoints.items()
               if k not in assembly.keypoints}
     try:
@@ -858,6 +915,23 @@ def apply_features(tool: Tool, items: Sequence[tuple[Feature, float]]) -> Tool:
                                   extra_keypoints=extras, metadata=metadata)
     except ToolAnalogyError as exc:
         raise EditError(f"the edited tool is not valid: {exc}") from exc
+
+
+def edited_mesh(tool: Tool, items: Sequence[tuple[Feature, float]]) -> trimesh.Trimesh:
+    """The surface [m] of ``apply_features(tool, items)`` without building the Tool.
+
+    The same vertices and faces as the edited tool's ``mesh`` (its parts' meshes concatenated
+    in part order), for searches that score many edits by their geometry alone (the Chamfer
+    fit): no collision geometry, inertia or keypoint checks, and part meshes are cached by
+    shape, so a part an edit leaves unchanged is not rebuilt. Mass edits do not change it.
+
+    Raises:
+        EditError: As :func:`apply_features`.
+    """
+    resolved, geometric, _ = _plan(tool, items)
+    if not geometric:
+        return tool.mesh
+    return _whole_mesh(_edit_part_tree(tool, resolved, geometric))
 
 
 def _touches(feature: Feature) -> tuple[str, ...]:
