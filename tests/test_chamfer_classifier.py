@@ -163,7 +163,8 @@ def test_sequential_search_is_the_paper_procedure_and_slower(stick, features, cl
     cfg = classifier.config
     # One live edit per candidate: the paper's grid for each feature, twice.
     assert slow.edits >= cfg.passes * len(CAUSAL) * (cfg.grid_values - 1)
-    assert fast.edits <= 1
+    # The fast optimiser edits live only in its short final refinement.
+    assert fast.edits < slow.edits / 3
     for name in CAUSAL:
         err = abs(features[name].measure(slow.tool) - features[name].measure(truth))
         assert err < 2 * _step(features[name])

@@ -34,17 +34,20 @@ Fitting, step by step
      spacing is one discovery sweep step, so without (c) a value is only known to half a
      step.
    * ``method="fast"``: the same kind of search on a *precomputed lattice*. The joint grid of
-     the causal sliders (at most ``lattice_cap`` nodes, 13 levels per slider for two
-     sliders) is edited, sampled and indexed once per classifier
-     (:meth:`ChamferClassifier.prepare`), so classifying an object costs only KD-tree
-     queries and ICP steps, no edits: (a) a coarse stage aligns each node of a 3-level
-     sub-lattice on its own (PCA + ICP), which finds objects whose parts line up differently
-     from the source's (a blade longer than the shaft); (b) from the best two coarse nodes, a
+     the causal sliders (at most ``lattice_cap`` nodes: 25 levels per slider for two
+     sliders, 5 for four) is edited, sampled and indexed once per classifier
+     (:meth:`ChamferClassifier.prepare`), so the lattice stages cost only KD-tree queries
+     and ICP steps, no edits: (a) a coarse stage aligns each node of a 3-level sub-lattice
+     on its own (PCA + ICP), which finds objects whose parts line up differently from the
+     source's (a blade longer than the shaft); (b) from the best two coarse nodes, a
      coordinate search scans each slider's lattice line in a window around the current best
      node, re-aligning each node with two point-to-plane ICP steps from the best node's pose;
      (c) the best node's lattice neighbours are re-aligned more carefully, a quadratic is
      fitted to their costs, and its minimum (a sub-grid slider setting) is edited live once
-     and kept if it scores better.
+     and kept if it scores better; (d) a short continuous refinement with live edits
+     (``fast_refine_steps``), as the sequential search ends. With four sliders the lattice
+     is too coarse to end on: without (d), 29 of 30 held-out sticks had a value more than a
+     sweep step off.
 
    Both optimisers score candidate *surfaces*: with the default editor each slider setting
    is realised by :func:`~toolanalogy_reasoner.editing.edited_mesh` (the edited tool's exact
@@ -229,8 +232,11 @@ class FitConfig:
             observation has few points there, and evenly spread model samples would count that
             face as missing. Measured on the 30 held-out pull sticks: the largest causal error
             fell from 1.31 to 0.68 sweep steps (a second draw of 30: 3.47 to 1.27).
-        fast_refine_steps: The same refinement for the fast optimiser (live edits cost time,
-            so it takes fewer steps).
+        fast_refine_steps: The same refinement as the last stage of the fast optimiser, with
+            fewer steps; empty for none. Measured on the 30 held-out pull sticks (4 causal
+            sliders; lattice 625 nodes, coarse 81): without it 29 of 30 had a value more than
+            one sweep step off, with it 2 (CPU per object 0.3 -> 1.2 s; the sequential
+            search: 0 of 30, 2.2 s).
         seed: Seed of every Generator the fit uses (subsampling and surface sampling).
     """
 
@@ -246,10 +252,10 @@ class FitConfig:
     candidate_icp_iterations: int = 3
     initial_icp_iterations: int = 15
     initial_starts: int = 2
-    lattice_cap: int = 169
+    lattice_cap: int = 625
     max_levels: int = 17
     coarse_levels: int = 3
-    coarse_cap: int = 9
+    coarse_cap: int = 81
     coarse_icp_iterations: int = 4
     coarse_starts: int = 2
     coarse_points: int = 100
@@ -1184,6 +1190,12 @@ class ChamferClassifier:
             break
         if not k:
             best_cost, best_t = problem.evaluate(best, best_t, cfg.polish_icp_iterations)
+        elif cfg.fast_refine_steps:
+            # 4. A short continuous refinement with live edits (the sequential search's
+            #    finish, fewer steps): a lattice node is only known to half a level.
+            best_cost, best, best_t = self._refine(problem, best, best_cost, best_t,
+                                                   cfg.fast_refine_steps)
+            edits += problem.edits
         return best, best_t, edits
 
     # ------------------------------------------------------------------ classification
