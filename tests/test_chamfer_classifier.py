@@ -38,7 +38,7 @@ from toolanalogy_reasoner.geometry import (
     rotation_z,
     synthetic_view,
 )
-from toolanalogy_reasoner.transfer import TransferError, transfer_keypoints
+from toolanalogy_reasoner.transfer import TransferError, place_keypoints, transfer_keypoints
 
 CAMERA = np.array([1.2, -0.8, 1.0])  # [m] above and to the side of the table
 CAUSAL = ("shaft_length", "blade_shaft_angle")
@@ -253,6 +253,28 @@ def test_transfer_puts_keypoints_on_the_cloud_near_the_true_ones(held_out, held_
             true = pose[:3, :3] @ truth.keypoints[name] + pose[:3, 3]
             assert np.linalg.norm(point - true) < 0.05, name
             assert moved.distances[name] < 0.03
+
+
+def test_placed_keypoints_keep_the_fit_where_it_agrees_and_snap_where_it_does_not(
+        held_out, held_out_results):
+    kept_closer = 0
+    for (truth, cloud, pose), result in list(zip(held_out, held_out_results, strict=True))[:8]:
+        placed = place_keypoints(result.fitted_tool, result.transform, cloud)
+        moved = transfer_keypoints(result.fitted_tool, result.transform, cloud)
+        # The grasp lies on the shaft's axis, inside the fitted tool: the fit agrees with the
+        # cloud there, so the mapped point is kept rather than snapped to the visible side.
+        assert np.array_equal(placed["grasp"], moved.mapped["grasp"])
+        true = pose[:3, :3] @ truth.keypoints["grasp"] + pose[:3, 3]
+        kept_closer += (np.linalg.norm(placed["grasp"] - true)
+                        < np.linalg.norm(moved.keypoints["grasp"] - true))
+    assert kept_closer >= 6
+    # Where the fit does not match the cloud (the cloud moved 20 cm away), every keypoint snaps
+    # onto an observed point.
+    _, cloud, _ = held_out[0]
+    away = cloud + np.array([0.2, 0.0, 0.0])
+    placed = place_keypoints(held_out_results[0].fitted_tool, held_out_results[0].transform, away)
+    for point in placed.values():
+        assert np.any(np.all(away == point, axis=1))
 
 
 def test_transfer_onto_a_mesh_and_its_errors(held_out, held_out_results):

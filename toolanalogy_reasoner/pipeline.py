@@ -53,6 +53,7 @@ from toolanalogy_reasoner.errors import ReasonerError
 from toolanalogy_reasoner.ranking import rank_candidates
 from toolanalogy_reasoner.sweeps import executor_for
 from toolanalogy_reasoner.sweeps.code_version import task_code_version
+from toolanalogy_reasoner.transfer import place_keypoints
 
 __all__ = [
     "DEFAULT_JOINT_CAP",
@@ -79,10 +80,6 @@ DEFAULT_REFINE_STEPS = 2  # bisection steps per working-range boundary of a caus
 DEFAULT_JOINT_CAP = 48  # most joint-grid settings simulated
 HOLLOW_FRACTION = 0.10  # share of observed points inside the fitted solid that marks "hollow"
 _HOLLOW_DEPTH = 0.01  # [m] how far inside the fitted solid a point must lie to count
-# [m] gap between a mapped keypoint and the observed points that still counts as the fit
-# agreeing with the observation: a single view sees one side of each part, so a keypoint on the
-# hidden side of a part up to 1.5 cm thick (a blade) is that far from every observed point.
-_KEEP_SLACK = 0.015
 _JOINT_OVERSAMPLE = 4  # joint-grid design rows drawn per setting kept (infeasible ones skipped)
 
 
@@ -406,38 +403,6 @@ def _object_pose(task: str, tool: Any, seed: int) -> tuple[np.ndarray, np.ndarra
         env.close()
 
 
-def _transfer(fitted_tool: Any, transform: np.ndarray, points: np.ndarray) -> dict[str, np.ndarray]:
-    """The fitted source tool's keypoints transferred to the observed object (world frame).
-
-    Each keypoint is mapped through the fit (:func:`~toolanalogy_reasoner.transfer.
-    transfer_keypoints`). Where the fit agrees with the observation there, the mapped point is
-    kept: its distance to the nearest observed point is at most its own depth inside the fitted
-    tool, plus the cloud's point spacing (median nearest-neighbour distance), plus
-    :data:`_KEEP_SLACK` (the far side of a thin part, which one view never sees). Otherwise the
-    keypoint goes to the closest observed point, as in the paper. Snapping every keypoint
-    would put a grasp point on a shaft's axis onto its visible side (the fingers then close
-    off-centre) and a contact point onto whichever sample is nearest (a blade's corner, where
-    the pull skill then plans a pull that misses the puck: measured on the hockey stick itself).
-    """
-    import trimesh
-    from scipy.spatial import cKDTree
-
-    from toolanalogy_reasoner.transfer import transfer_keypoints
-
-    moved = transfer_keypoints(fitted_tool, transform, points)
-    names = list(moved.keypoints)
-    local = np.array([np.asarray(fitted_tool.keypoints[n], dtype=float) for n in names])
-    depth = np.maximum(trimesh.proximity.signed_distance(fitted_tool.mesh, local), 0.0)
-    cloud = np.asarray(points, dtype=float)
-    spacing = float(np.median(cKDTree(cloud).query(cloud, k=2)[0][:, 1])) if len(cloud) > 1 else 0
-    out = {}
-    for name, d in zip(names, depth, strict=True):
-        snapped, mapped = moved.keypoints[name], moved.mapped[name]
-        keep = moved.distances[name] <= float(d) + spacing + _KEEP_SLACK
-        out[name] = np.asarray(mapped if keep else snapped, dtype=float)
-    return out
-
-
 def _vlm_client(vlm: Any) -> tuple[Any, str | None]:
     """``(client, None)``, or ``(None, why the second opinion is skipped)``."""
     if vlm is False or vlm is None:
@@ -576,7 +541,7 @@ class Selector:
         result = classify_points(model, cloud, camera=obs.camera.position, completed=complete,
                                  method=method, name=name, classifier=self.classifier,
                                  support_height=obs.support_height)
-        keypoints = _transfer(result.fitted_tool, result.transform, obs.points)
+        keypoints = place_keypoints(result.fitted_tool, result.transform, obs.points)
         seconds["classify"] = time.perf_counter() - t0
         mass_json = None
         if self.mass_feature is not None:
@@ -617,7 +582,8 @@ class Selector:
             elif mass_json["saturated"]:
                 why = "a joint reached its torque limit while lifting it"
             else:
-                why = "the arm could not lift it steadily at the transferred grasp point"
+                why = ("the arm could not lift it steadily, neither near the middle of what "
+                       "it saw nor at the transferred grasp point")
             if checked is None:
                 explanation = explanation.replace(
                     f"{self.mass_feature} (no estimate given)",

@@ -26,7 +26,12 @@ from toolanalogy_reasoner.errors import ReasonerError
 from toolanalogy_reasoner.geometry.align import apply_transform
 from toolanalogy_reasoner.geometry.chamfer import as_cloud
 
-__all__ = ["KeypointTransfer", "TransferError", "transfer_keypoints"]
+__all__ = ["KeypointTransfer", "TransferError", "place_keypoints", "transfer_keypoints"]
+
+# [m] gap between a mapped keypoint and the observed points that still counts as the fit
+# agreeing with the observation: a single view sees one side of each part, so a keypoint on the
+# hidden side of a part up to 1.5 cm thick (a blade) is that far from every observed point.
+KEEP_SLACK = 0.015
 
 
 class TransferError(ReasonerError, ValueError):
@@ -120,3 +125,40 @@ def transfer_keypoints(
         mapped={n: mapped_arr[i] for i, n in enumerate(chosen)},
         indices={n: int(idx[i]) for i, n in enumerate(chosen)},
     )
+
+
+def place_keypoints(tool: Any, transform: np.ndarray, points: np.ndarray) -> dict[str, np.ndarray]:
+    """Where the skill should use each keypoint on the observed object (target frame) [m].
+
+    Each keypoint is mapped through the fit (:func:`transfer_keypoints`). Where the fit agrees
+    with the observation there, the mapped point is kept: its distance to the nearest observed
+    point is at most its own depth inside the fitted tool, plus the cloud's point spacing
+    (median nearest-neighbour distance), plus :data:`KEEP_SLACK` (the far side of a thin part,
+    which one view never sees). Otherwise the keypoint goes to the closest observed point, as
+    in the paper. Snapping every keypoint would put a grasp point on a shaft's axis onto its
+    visible side (the fingers then close off-centre) and a contact point onto whichever sample
+    is nearest (a blade's corner, where the pull skill then plans a pull that misses the puck:
+    measured on the hockey stick itself).
+
+    Args:
+        tool: The fitted, edited source tool.
+        transform: (4, 4) from the tool frame to the cloud's frame (the fit's transform).
+        points: The object's observed cloud (n, 3) [m].
+
+    Returns:
+        ``{keypoint name: (3,) position [m]}`` in the cloud's frame.
+
+    Raises:
+        TransferError, GeometryError: As :func:`transfer_keypoints`.
+    """
+    moved = transfer_keypoints(tool, transform, points)
+    names = list(moved.keypoints)
+    local = np.array([np.asarray(tool.keypoints[n], dtype=float) for n in names])
+    depth = np.maximum(trimesh.proximity.signed_distance(tool.mesh, local), 0.0)
+    cloud = as_cloud(points, "target point cloud")
+    spacing = float(np.median(cKDTree(cloud).query(cloud, k=2)[0][:, 1])) if len(cloud) > 1 else 0.0
+    out = {}
+    for name, d in zip(names, depth, strict=True):
+        keep = moved.distances[name] <= float(d) + spacing + KEEP_SLACK
+        out[name] = np.asarray(moved.mapped[name] if keep else moved.keypoints[name], dtype=float)
+    return out
