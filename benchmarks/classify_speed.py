@@ -52,7 +52,9 @@ def _classifier(task: str, model_path: str | None):
     features = features_for(tool)
     if model_path:
         model = read_model(model_path, task=task)
-        return tool, features, ChamferClassifier.from_model(model, tool, features)
+        # The model's own feature records (a suggester's feature need not be in the table).
+        clf = ChamferClassifier.from_model(model, tool)
+        return tool, clf.features, clf
     ranges = {}
     for name in DEFAULT_CAUSAL[task]:
         f = features[name]

@@ -1332,18 +1332,30 @@ def _figure(width: float, height: float) -> Any:
     return fig
 
 
+def _task_panels(details: Mapping[str, Any], key: str, width: float, height: float
+                 ) -> tuple[Any, list[tuple[Any, str]]] | None:
+    """A figure with one panel per task that has ``details["tasks"][task][key]``: the figure
+    and its ``(axes, task)`` pairs, or None when no task has it. Panels are ``width`` [in]
+    wide (the figure at least 5 in) and ``height`` [in] tall."""
+    tasks = [t for t, info in details["tasks"].items() if info.get(key)]
+    if not tasks:
+        return None
+    fig = _figure(max(width * len(tasks), 5.0), height)
+    axes = fig.subplots(1, len(tasks), squeeze=False)[0]
+    return fig, list(zip(axes, tasks, strict=True))
+
+
 _CAUSAL = "#2e6fba"  # the paper's figure: causal blue,
 _NON_CAUSAL = "#e3b23c"  # non-causal yellow
 
 
 def plot_sensitivity_bars(details: Mapping[str, Any], path: pathlib.Path) -> pathlib.Path | None:
     """Per task, each feature's effect on the success rate with its spread over seeds."""
-    tasks = [t for t, info in details["tasks"].items() if info.get("sensitivity")]
-    if not tasks:
+    made = _task_panels(details, "sensitivity", 4.2, 3.8)
+    if made is None:
         return None
-    fig = _figure(max(4.2 * len(tasks), 5.0), 3.8)
-    axes = fig.subplots(1, len(tasks), squeeze=False)[0]
-    for ax, task in zip(axes, tasks, strict=True):
+    fig, panels = made
+    for ax, task in panels:
         rows = details["tasks"][task]["sensitivity"]
         x = np.arange(len(rows))
         eff = [r["effect"] or 0.0 for r in rows]
@@ -1362,10 +1374,10 @@ def plot_sensitivity_bars(details: Mapping[str, Any], path: pathlib.Path) -> pat
         ax.tick_params(axis="y", labelsize=7)
     from matplotlib.patches import Patch
 
-    axes[0].legend(handles=[Patch(color=_CAUSAL, label="causal"),
-                            Patch(color=_NON_CAUSAL, label="not causal"),
-                            *axes[0].get_legend_handles_labels()[0]], fontsize=7,
-                   loc="upper right")
+    first = panels[0][0]
+    first.legend(handles=[Patch(color=_CAUSAL, label="causal"),
+                          Patch(color=_NON_CAUSAL, label="not causal"),
+                          *first.get_legend_handles_labels()[0]], fontsize=7, loc="upper right")
     fig.suptitle("Feature sensitivity: one feature edited at a time\n(error bars: bootstrap "
                  "over seeds)", fontsize=9)
     fig.tight_layout()
@@ -1375,12 +1387,11 @@ def plot_sensitivity_bars(details: Mapping[str, Any], path: pathlib.Path) -> pat
 
 def plot_ablation(details: Mapping[str, Any], path: pathlib.Path) -> pathlib.Path | None:
     """Per task, accuracy on generated objects against the causal features checked."""
-    tasks = [t for t, info in details["tasks"].items() if info.get("ablation")]
-    if not tasks:
+    made = _task_panels(details, "ablation", 4.4, 4.2)
+    if made is None:
         return None
-    fig = _figure(max(4.4 * len(tasks), 5.0), 4.2)
-    axes = fig.subplots(1, len(tasks), squeeze=False)[0]
-    for ax, task in zip(axes, tasks, strict=True):
+    fig, panels = made
+    for ax, task in panels:
         ab = details["tasks"][task]["ablation"]
         curve = ab["accuracy_by_k"]
         meas = {e["k"]: e for e in ab.get("accuracy_by_k_measured") or []}
