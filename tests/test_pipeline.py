@@ -171,6 +171,16 @@ def _toy_model(task="pull", source="hockey_stick"):
         FeatureRecord("blade_width", "geometric", "m", False, 0.0, 1.0)))
 
 
+def test_each_task_gets_its_fit_settings_and_a_bad_task_name_is_refused():
+    # Reach boxes are fitted without foreshortening (measured: it lets a box turn a quarter
+    # turn); thin tools with it. Env ids resolve like task names.
+    assert pipeline.default_fit_config("pull").foreshortening
+    assert pipeline.default_fit_config("ToolScoop-v0").foreshortening
+    assert not pipeline.default_fit_config("reach").foreshortening
+    with pytest.raises(pipeline.PipelineError, match="pull"):
+        pipeline.default_fit_config("pulling")
+
+
 def test_an_empty_point_cloud_is_refused_with_a_clear_message():
     with pytest.raises(EmptyCloudError, match="empty"):
         pipeline.classify_points(_toy_model(), np.zeros((0, 3)))

@@ -66,6 +66,7 @@ __all__ = [
     "Selector",
     "TrainResult",
     "classify_points",
+    "default_fit_config",
     "execute",
     "hollow_fraction",
     "load_model",
@@ -286,13 +287,34 @@ def _finite_or_none(value: float) -> float | None:
     return float(value) if math.isfinite(value) else None
 
 
+def default_fit_config(task: str) -> Any:
+    """The Chamfer fit's settings for a task (:class:`~toolanalogy_reasoner.classify.FitConfig`).
+
+    All tasks use the defaults except reach, whose boxes are fitted without foreshortening
+    (``foreshortening=False``, back-face culling only). Measured with one depth view each
+    (12 edited step boxes and the 8 reach library objects on 2 seeds): with foreshortening
+    the footprint's width and depth errors had medians of 7.4 and 6.5 cm, and the fit often
+    turned a box a quarter turn (the grey gripper case: +9 to +12 cm of width), against 1.6 and
+    2.2 cm without. A box's side faces, seen obliquely, are what pins its yaw and its extents;
+    thinning them leaves the top's outline alone to do it. On thin tools the opposite holds
+    (the pull held-out sticks: largest error 1.31 -> 0.68 sweep steps with it). Scoop is a
+    draw (10 edited spoons: similar medians, one 0.66 rad angle error with it, at most 0.10
+    without) and keeps the default.
+    """
+    from toolanalogy_reasoner.classify import FitConfig
+
+    if _task_name(task) == "reach":
+        return FitConfig(foreshortening=False)
+    return FitConfig()
+
+
 def _classifier_for(model: Any, config: Any = None) -> Any:
     from toolanalogy_envs import make_tool
     from toolanalogy_reasoner.classify import ChamferClassifier
 
     source = make_tool(model.source_tool)
-    kwargs = {} if config is None else {"config": config}
-    return ChamferClassifier.from_model(model, source, **kwargs)
+    config = default_fit_config(model.task) if config is None else config
+    return ChamferClassifier.from_model(model, source, config=config)
 
 
 def classify_points(
@@ -463,23 +485,23 @@ def _feature_table(source: Any, names: Iterable[str]) -> dict[str, Any]:
 class Selector:
     """Observes, weighs and classifies candidate objects against one causal model.
 
-    Build it once per model (it prepares the classifier's lattice once), then call
+    Build it once per model (it prepares the classifier's starts, and for ``"fast"`` its
+    lattice, once), then call
     :meth:`assess` per object. :func:`select` is the loop over a task's library.
 
     Args:
         model: A ``model.json`` path or a loaded causal model.
         task: The task to select for; the model must have been trained for it.
         method: Classifier optimiser: ``"sequential"`` (the default, the paper's search) or
-            ``"fast"`` (the precomputed lattice). Sequential is the default because it is the
-            one that recovers the pull model's four causal geometric features: on 12 held-out
-            edited sticks its median error was 0.3-0.6 of a sweep step per feature, against
-            1-4.7 steps for the fast lattice, whose 169-node cap leaves 3 levels per slider
-            at four sliders (the first 12 tools of the held-out draw in
-            tests/test_pipeline.py).
+            ``"fast"`` (the precomputed lattice, then a short refinement). Sequential is the
+            default because it recovers the pull model's four causal geometric features best:
+            on the 30 held-out sticks of tests/test_pipeline.py no value was more than a sweep
+            step off (2.2 s CPU per object), against 2 of 30 for the fast optimiser (1.2 s).
         complete: Complete each cloud by mirror symmetry before fitting.
         vlm: ``"auto"`` (use the configured endpoint, if any), a ``VLMClient``, or None.
         n_points: Points per observed cloud.
-        fit_config: A :class:`~toolanalogy_reasoner.classify.FitConfig` for the classifier.
+        fit_config: A :class:`~toolanalogy_reasoner.classify.FitConfig` for the classifier;
+            default :func:`default_fit_config` of the task.
 
     Raises:
         ModelTaskMismatchError: The model was trained for another task.
@@ -493,7 +515,10 @@ class Selector:
         self.task = self.model.task
         self.method, self.complete, self.n_points = method, bool(complete), int(n_points)
         self.classifier = _classifier_for(self.model, fit_config)
-        self.classifier.prepare()
+        if self.method == "fast":
+            self.classifier.prepare()  # the lattice; the sequential search never uses it
+        else:
+            self.classifier.start_nodes()
         self.by_name = {f.name: f for f in self.model.features}
         self.mass_feature = next((f.name for f in self.model.features
                                   if f.causal and f.kind == "physical" and f.unit == "kg"), None)
