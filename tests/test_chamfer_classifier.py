@@ -26,6 +26,7 @@ from toolanalogy_reasoner.classify.chamfer import (
     ChamferClassifier,
     ClassificationError,
     FitConfig,
+    FitResult,
     format_range,
     format_value,
 )
@@ -240,6 +241,33 @@ def test_units_are_formatted_for_people():
     assert format_value(1.25, "m") == "1.25 m"
     assert format_value(0.05, "kg") == "50 g"
     assert format_range(0.03, 0.48, "m^2") == "300–4800 cm²"
+
+
+def test_a_range_end_that_is_only_the_edit_scales_end_does_not_cut_the_margin(stick, features):
+    """A value at the end of the edit scale is not near a tested failure: its margin counts only
+    the other end. A value beyond such an end is still rejected."""
+    shaft = features["shaft_length"]
+    long_stick = edit(stick, {shaft: 1.0})  # the longest shaft the editor makes
+    fit = FitResult({"shaft_length": 1.0, "blade_shaft_angle": 0.0}, long_stick, np.eye(4),
+                    0.0, 0.0, 0, 0, "sequential")
+    angle = (0.6, 2.0)
+    closed = ChamferClassifier(stick, features, {"shaft_length": (0.3, shaft.hi + 0.01),
+                                                 "blade_shaft_angle": angle})
+    open_ = ChamferClassifier(stick, features, {"shaft_length": (0.3, shaft.hi),
+                                                "blade_shaft_angle": angle})
+    assert open_.open_ends("shaft_length") == (False, True)
+    assert closed.open_ends("shaft_length") == (False, False)
+    at_closed, at_open = closed.decide(fit, mass=0.3), open_.decide(fit, mass=0.3)
+    assert at_closed.suitable and at_open.suitable
+    assert at_closed.deciding_feature == "shaft_length" and at_closed.margin < 0.05
+    # With the open end ignored the blade-shaft angle (inside its range) decides instead.
+    assert at_open.deciding_feature == "blade_shaft_angle"
+    assert at_open.margin > 0.2 and "closest to a tested bound: blade_shaft_angle" in (
+        at_open.explanation)
+    beyond = ChamferClassifier(stick, features, {"shaft_length": (0.3, shaft.hi),
+                                                 "mass": (0.2, features["mass"].hi)})
+    assert beyond.open_ends("mass") == (False, True)
+    assert not beyond.decide(fit, mass=features["mass"].hi * 2).suitable
 
 
 # ----------------------------------------------------------------------------- transfer

@@ -109,7 +109,7 @@ Example:
     ...                         {"shaft_length": (0.3, 0.7), "mass": (0.1, 2.0)})
     >>> result = clf.classify(cloud, camera=camera_xyz, mass=0.4)    # doctest: +SKIP
     >>> result.explanation                                           # doctest: +SKIP
-    'suitable: 2 causal features within the working ranges; closest to a bound: ...'
+    'suitable: 2 causal features within the working ranges; closest to a tested bound: ...'
 """
 
 from __future__ import annotations
@@ -376,7 +376,9 @@ class Classification:
             blade_shaft_angle 3° outside the working range 35°–110°"``.
         deciding_feature: That feature's name (None when nothing was checked).
         margin: Smallest signed distance of a checked value to its range's nearest bound, as
-            a fraction of the range width (negative outside); a ranking score.
+            a fraction of the range width (negative outside); a ranking score. Range ends that
+            are only the edit scale's ends (:meth:`ChamferClassifier.open_ends`) do not count
+            for a value inside them (at most 1.0 then).
         method: The optimiser used.
     """
 
@@ -1295,14 +1297,21 @@ class ChamferClassifier:
                 continue
             value = inferred[feat]
             width = max(hi - lo, 1e-12)
-            margins[feat] = min(value - lo, hi - value) / width
+            lo_open, hi_open = self.open_ends(feat)
+            # Distance inside the range to each end that edits were seen to fail beyond; an
+            # end that is only the edit scale's end bounds nothing known, so a value there is
+            # not "close to failing" (a value beyond it still violates the range).
+            below = value - lo if (value < lo or not lo_open) else width
+            above = hi - value if (value > hi or not hi_open) else width
+            margins[feat] = min(below, above) / width
             if value < lo or value > hi:
                 violations.append(Violation(feat, value, lo, hi))
         violations.sort(key=lambda v: margins[v.feature])
         suitable = not violations
         deciding = violations[0].feature if violations else (
             min(margins, key=lambda f: margins[f]) if margins else None)
-        explanation = self._explain(inferred, violations, unchecked, deciding)
+        explanation = self._explain(inferred, violations, unchecked, deciding,
+                                    untested=bool(margins) and min(margins.values()) >= 1.0)
         margin = min(margins.values()) if margins else math.inf
         seconds = (time.perf_counter() - started if started is not None
                    else fit.seconds + time.perf_counter() - t0)
@@ -1310,8 +1319,30 @@ class ChamferClassifier:
                               fit.chamfer, seconds, fit.tool, fit.transform, fit.sliders,
                               explanation, deciding, float(margin), fit.method)
 
+    def open_ends(self, feature: str) -> tuple[bool, bool]:
+        """Whether each end of a feature's working range is the end of its edit scale.
+
+        Discovery widens a working range until an edit fails; an end that reaches the editor's
+        own limit (``Feature.lo`` / ``Feature.hi``) was never seen to fail, so it bounds what
+        was tested, not what works. The margin (the ranking score) ignores such ends; the
+        suitability check does not (a value beyond them is untested, and is rejected as the
+        paper does).
+
+        Returns:
+            ``(low end open, high end open)``; ``(False, False)`` for a feature without an edit
+            scale.
+        """
+        lo, hi = self.working_ranges[feature]
+        spec = self.features.get(feature)
+        edit_lo, edit_hi = getattr(spec, "lo", None), getattr(spec, "hi", None)
+
+        def same(a: float, b: float | None) -> bool:
+            return b is not None and abs(a - float(b)) <= 1e-9 * max(1.0, abs(a))
+
+        return same(lo, edit_lo), same(hi, edit_hi)
+
     def _explain(self, inferred: Mapping[str, float], violations: Sequence[Violation],
-                 unchecked: Sequence[str], deciding: str | None) -> str:
+                 unchecked: Sequence[str], deciding: str | None, untested: bool = False) -> str:
         def unit(feat: str) -> str:
             return str(self.features[feat].unit)
 
@@ -1327,8 +1358,10 @@ class ChamferClassifier:
         elif deciding is not None:
             lo, hi = self.working_ranges[deciding]
             n = len(self.working_ranges) - len(unchecked)
+            lead = ("no range end was seen to fail, e.g." if untested
+                    else "closest to a tested bound:")
             text = (f"suitable: {n} causal feature{'s' if n != 1 else ''} within the working "
-                    f"ranges; closest to a bound: {deciding} "
+                    f"ranges; {lead} {deciding} "
                     f"{_format_in(inferred[deciding], lo, hi, unit(deciding))} (working range "
                     f"{format_range(lo, hi, unit(deciding))})")
         else:
