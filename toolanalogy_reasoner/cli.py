@@ -323,7 +323,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="only these candidates (default: the task's library objects)")
     p.add_argument("--method", default=None, choices=["sequential", "fast"],
                    help="classifier optimiser (default sequential, the paper's search; fast is "
-                   "the precomputed lattice)")
+                   "a precomputed lattice and a short refinement: about half the time, a little "
+                   "less accurate)")
     p.add_argument("--complete", action="store_true",
                    help="complete each cloud by mirror symmetry before fitting")
     p.add_argument("--no-vlm", action="store_true",
