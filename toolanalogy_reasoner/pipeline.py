@@ -559,10 +559,11 @@ class Selector:
         cloud = complete_symmetric(obs).points if complete else obs.points
         seconds["observe"] = time.perf_counter() - t0
         t0 = time.perf_counter()
-        # Back-face culling only, no depth-image occlusion test (visibility=...): with one,
-        # measured on the held-out sticks at 15:03 UTC, two blade lengths behind a thick shaft
-        # came out right but a 4 cm blade's angle came out 12 sweep steps off (a depth test
-        # lets model surface behind what the camera saw go uncounted; not yet analysed).
+        # No depth-image occlusion test (visibility=...): measured on the 30 held-out sticks
+        # it left 4 values over a sweep step, one 12 steps off: with model surface behind what
+        # the camera saw left uncounted, a 4 cm blade folds out of sight behind the shaft and
+        # the search stops there although the true tool scores better (against 0 of 30 with
+        # back-face culling and foreshortening).
         result = classify_points(model, cloud, camera=obs.camera.position, completed=complete,
                                  method=method, name=name, classifier=self.classifier,
                                  support_height=obs.support_height)

@@ -125,12 +125,10 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from toolanalogy_reasoner.errors import ReasonerError
-from toolanalogy_reasoner.geometry.align import MODES, align, icp, invert
+from toolanalogy_reasoner.geometry.align import MODES, align, icp, invert, visible_source
 from toolanalogy_reasoner.geometry.chamfer import (
     GeometryError,
     as_cloud,
-    facing_mask,
-    foreshortened_mask,
     sample_surface,
     subsample,
 )
@@ -550,13 +548,9 @@ class _Problem:
         total = self.forward * float(cKDTree(pts).query(obs_model, k=1)[0].mean())
         if self.reverse > 0:
             if self.camera is not None:
-                cam_model = inv[:3, :3] @ self.camera + inv[:3, 3]
-                keep = (foreshortened_mask if self.config.foreshortening else facing_mask)(
-                    pts, nrm, cam_model)
-                if self.visibility is not None and keep.any():
-                    where = np.flatnonzero(keep)
-                    world = pts[where] @ transform[:3, :3].T + transform[:3, 3]
-                    keep[where] = np.asarray(self.visibility(world), dtype=bool)
+                keep = visible_source(transform, pts, nrm, self.camera,
+                                      visibility=self.visibility,
+                                      foreshorten=self.config.foreshortening)
                 pts = pts[keep] if keep.any() else pts
             total += self.reverse * float(cKDTree(obs_model).query(pts, k=1)[0].mean())
         return total / (self.forward + self.reverse)
@@ -1154,7 +1148,6 @@ class ChamferClassifier:
         # 3. Local refinement: re-align the best node's lattice neighbours more carefully,
         #    move to the best of them, fit a quadratic to their costs and try its minimum
         #    (a sub-grid slider setting, edited live once).
-        edits = 0
         best = _node(lattice, best_idx)
         for _ in range(2 if k else 0):
             if 3 ** k <= cfg.neighbourhood_cap:
@@ -1182,8 +1175,7 @@ class ChamferClassifier:
                     step = float(levels[1] - levels[0])
                     sliders = [float(np.clip(s + xi * step, -1.0, 1.0))
                                for s, xi in zip(best.sliders, x, strict=True)]
-                    cand = self._candidate(sliders)
-                    edits += 1
+                    cand = self._live(problem, sliders)
                     if cand is not None:
                         cost, pose = problem.evaluate(cand, _shifted(best_t, best, cand),
                                                       cfg.polish_icp_iterations)
@@ -1197,8 +1189,7 @@ class ChamferClassifier:
             #    finish, fewer steps): a lattice node is only known to half a level.
             best_cost, best, best_t = self._refine(problem, best, best_cost, best_t,
                                                    cfg.fast_refine_steps)
-            edits += problem.edits
-        return best, best_t, edits
+        return best, best_t, problem.edits
 
     # ------------------------------------------------------------------ classification
     def classify(

@@ -53,6 +53,7 @@ __all__ = [
     "rigid_fit",
     "rotation_z",
     "surfel_distances",
+    "visible_source",
 ]
 
 MODES = ("se3", "se2z")
@@ -497,6 +498,19 @@ def _visible(transform: np.ndarray, src: np.ndarray, normals: np.ndarray | None,
         mask[where] = np.asarray(cam.test(src[where] @ transform[:3, :3].T + transform[:3, 3]),
                                  dtype=bool)
     return mask
+
+
+def visible_source(transform: np.ndarray, source: np.ndarray, normals: np.ndarray,
+                   camera: np.ndarray, *,
+                   visibility: Callable[[np.ndarray], np.ndarray] | None = None,
+                   foreshorten: bool = False) -> np.ndarray:
+    """(n,) bool: the source points (n, 3) the camera could see once ``transform`` (4, 4)
+    moves them into the camera's frame, as the source-to-target pairs of :func:`icp` count
+    them: facing the camera (thinned by foreshortening with ``foreshorten``), then passing
+    ``visibility`` if given."""
+    return _visible(transform, source, normals,
+                    _View(np.asarray(camera, dtype=np.float64).reshape(3), visibility,
+                          foreshorten))
 
 
 def _reverse_subset(transform: np.ndarray, src: np.ndarray, normals: np.ndarray | None,
