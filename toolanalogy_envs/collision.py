@@ -1,8 +1,11 @@
 """Convex decomposition of tool meshes, with a content-addressed disk cache.
 
 MuJoCo collides convex shapes only, so a concave mesh (a hook, a crate, a scan) is split into
-convex hulls with CoACD. Decomposition takes seconds; its result depends only on the mesh and
-the settings, so it is stored under the SHA-256 of both and reused by every later build.
+convex hulls with CoACD. A mesh with more than ``max_faces`` faces (a dense scan) is first
+simplified to that many with quadric decimation (fast-simplification); only this collision
+input is simplified, the tool keeps its full mesh. Decomposition takes about a second; its
+result depends only on the mesh, the settings and the two libraries' versions, so it is stored
+under the SHA-256 of all of them and reused by every later build.
 
 The cache folder is ``$TOOLANALOGY_CACHE_DIR/hulls`` when that variable is set, else
 ``~/.cache/toolanalogy/hulls``. Entries are written atomically (temp file + rename), so
@@ -12,7 +15,9 @@ concurrent workers never read a half-written file.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
+import importlib.metadata
 import os
 import pathlib
 import tempfile
@@ -22,12 +27,21 @@ import trimesh
 
 from toolanalogy_envs.errors import ToolError
 
-__all__ = ["DecompositionSettings", "cache_dir", "convex_hulls", "mesh_digest"]
+__all__ = [
+    "DecompositionSettings",
+    "cache_dir",
+    "cache_key",
+    "collision_input",
+    "convex_hulls",
+    "mesh_digest",
+]
+
+_CACHE_FORMAT = "hulls-v2"  # bump when what is stored, or how it is computed, changes
 
 
 @dataclasses.dataclass(frozen=True)
 class DecompositionSettings:
-    """CoACD settings that change the result (they are part of the cache key).
+    """Settings that change the hulls (every field is part of the cache key).
 
     Attributes:
         threshold: CoACD concavity threshold (smaller: more, tighter hulls).
@@ -35,12 +49,23 @@ class DecompositionSettings:
         max_hull_vertices: Cap on vertices per hull (MuJoCo collides small hulls faster).
         convex_tolerance: A mesh whose volume is within this fraction of its hull's is treated
             as convex and kept as one hull, skipping CoACD.
+        max_faces: Decimation budget: a mesh with more faces is simplified to this many
+            before CoACD (0: never). CoACD remeshes an open mesh on a grid of about 1/50 of
+            its size anyway, so detail finer than that does not reach the hulls; what the
+            budget removes is mostly scan noise, whose peaks would otherwise widen the hulls.
+        mcts_iterations: CoACD's tree-search iterations per cut (its default is 150). Parts
+            are cut until each is within ``threshold`` either way, so the search only picks
+            where to cut; on the meshes tried, 30 to 60 gave the same hulls as each other.
+        mcts_nodes: Candidate cutting planes per search node (CoACD's default is 20).
     """
 
     threshold: float = 0.04
     max_hulls: int = 24
     max_hull_vertices: int = 48
     convex_tolerance: float = 0.02
+    max_faces: int = 5000
+    mcts_iterations: int = 30
+    mcts_nodes: int = 10
 
 
 def cache_dir() -> pathlib.Path:
@@ -55,9 +80,52 @@ def cache_dir() -> pathlib.Path:
 def mesh_digest(mesh: trimesh.Trimesh) -> str:
     """SHA-256 of a mesh's geometry (vertices rounded to 1e-7 m, and faces)."""
     h = hashlib.sha256()
-    h.update(np.round(np.asarray(mesh.vertices, dtype=np.float64), 7).tobytes())
-    h.update(np.asarray(mesh.faces, dtype=np.int64).tobytes())
+    h.update(np.ascontiguousarray(np.round(np.asarray(mesh.vertices, dtype=np.float64), 7)))
+    h.update(np.ascontiguousarray(mesh.faces, dtype=np.int64))
     return h.hexdigest()
+
+
+@functools.lru_cache(maxsize=1)
+def _library_versions() -> str:
+    return "|".join(
+        f"{name}={importlib.metadata.version(name)}" for name in ("coacd", "fast-simplification")
+    )
+
+
+def cache_key(mesh: trimesh.Trimesh, settings: DecompositionSettings) -> str:
+    """The hull cache key: SHA-256 of the full mesh, the settings and the library versions."""
+    text = f"{_CACHE_FORMAT}|{mesh_digest(mesh)}|{settings}|{_library_versions()}"
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def collision_input(mesh: trimesh.Trimesh, max_faces: int) -> trimesh.Trimesh:
+    """The mesh CoACD decomposes: ``mesh`` itself, or it simplified to ``max_faces`` faces.
+
+    Quadric edge collapses (fast-simplification) keep the shape and smooth away vertex noise,
+    and are deterministic: the same mesh always gives the same input. An open mesh is remeshed
+    by CoACD anyway, so any simplification will do. A closed one is decomposed as it is, and
+    a collapse that pinches it (two sheets meeting at an edge) would send it to that coarser
+    remeshing: it gets 2 and 4 times the budget before it is decomposed unsimplified.
+    """
+    if max_faces <= 0 or len(mesh.faces) <= max_faces:
+        return mesh
+    import fast_simplification
+
+    closed = mesh.is_watertight
+    budget = max_faces
+    while budget < len(mesh.faces):
+        vertices, faces = fast_simplification.simplify(
+            np.asarray(mesh.vertices, dtype=np.float64),
+            np.asarray(mesh.faces, dtype=np.int32),
+            target_count=budget,
+        )
+        simplified = trimesh.Trimesh(vertices, faces, process=False)
+        if not closed or simplified.is_watertight:
+            return simplified
+        if budget >= 4 * max_faces:
+            break
+        budget *= 2
+    return mesh
 
 
 def _is_convex(mesh: trimesh.Trimesh, tolerance: float) -> bool:
@@ -89,6 +157,8 @@ def convex_hulls(
 
     Args:
         mesh: The mesh [m]; it need not be watertight (CoACD's manifold preprocessing repairs it).
+            The cache key is taken from it in full; only on a miss is it decimated to
+            ``settings.max_faces`` faces and decomposed.
         settings: Decomposition settings.
 
     Returns:
@@ -96,18 +166,18 @@ def convex_hulls(
     """
     if len(mesh.faces) == 0:
         raise ToolError("cannot decompose an empty mesh; give a mesh with faces")
-    key = hashlib.sha256(f"{mesh_digest(mesh)}|{settings}".encode()).hexdigest()
-    path = cache_dir() / f"{key}.npz"
+    path = cache_dir() / f"{cache_key(mesh, settings)}.npz"
     if path.exists():
         try:
             with np.load(path) as data:
                 return [data[f"h{i}"] for i in range(int(data["n"]))]
         except (OSError, ValueError, KeyError):
             path.unlink(missing_ok=True)  # a corrupt entry is rebuilt below
-    if _is_convex(mesh, settings.convex_tolerance):
+    source = collision_input(mesh, settings.max_faces)
+    if _is_convex(source, settings.convex_tolerance):
         hulls = [_decimate(mesh.vertices, settings.max_hull_vertices)]
     else:
-        hulls = _run_coacd(mesh, settings)
+        hulls = _run_coacd(source, settings)
     _atomic_save(path, hulls)
     return hulls
 
@@ -125,7 +195,9 @@ def _run_coacd(mesh: trimesh.Trimesh, settings: DecompositionSettings) -> list[n
         max_convex_hull=settings.max_hulls,
         preprocess_mode=preprocess,
         max_ch_vertex=settings.max_hull_vertices,
-        seed=0,
+        mcts_iterations=settings.mcts_iterations,
+        mcts_nodes=settings.mcts_nodes,
+        seed=0,  # CoACD's random cuts come from this seed: the same input, the same hulls
     )
     hulls = []
     for verts, _faces in parts:

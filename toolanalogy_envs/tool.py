@@ -19,6 +19,8 @@ import functools
 import hashlib
 import json
 import pathlib
+import re
+import warnings
 from collections.abc import Mapping, Sequence
 
 import numpy as np
@@ -32,6 +34,12 @@ __all__ = ["REQUIRED_KEYPOINTS", "Tool"]
 
 REQUIRED_KEYPOINTS = ("grasp", "contact")
 SUPPORTED_FORMATS = (".obj", ".stl", ".ply", ".glb", ".gltf", ".off")
+# A file's up axis -> the rotation (3, 3) that takes its coordinates to the tool frame (z up).
+# Y-up files (Blender, glTF, many scanners) turn +90 deg about x: (x, y, z) -> (x, -z, y).
+UP_AXES = {
+    "z": np.eye(3),
+    "y": np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]),
+}
 _MAX_EXTENT = 5.0  # [m] larger than any tool a Panda or a Spot can use: probably millimetres
 _MIN_EXTENT = 0.005  # [m]
 _KEYPOINT_TOLERANCE = 0.02  # [m] how far off the surface a keypoint may lie (outside the mesh)
@@ -113,8 +121,13 @@ class Tool:
         parts: Mapping[str, trimesh.Trimesh] | None = None,
         friction: float = 1.0,
         scale: float = 1.0,
+        up: str = "z",
     ) -> Tool:
-        """A tool from a mesh [m] (after ``scale``); collision comes from CoACD hulls."""
+        """A tool from a mesh; collision comes from CoACD hulls.
+
+        The mesh, its parts and the keypoints are all given in the same coordinates: metres
+        after ``scale``, and z up unless ``up="y"`` (then they are turned to z up).
+        """
         if not isinstance(mesh, trimesh.Trimesh):
             raise ToolError(
                 f"expected a trimesh.Trimesh, got {type(mesh).__name__}; "
@@ -122,17 +135,15 @@ class Tool:
             )
         if not np.isfinite(scale) or scale <= 0:
             raise ToolError(f"scale must be a positive number, got {scale!r}")
-        mesh = mesh.copy()
-        if scale != 1.0:
-            mesh.apply_scale(scale)
-        kps = {k: np.asarray(v, dtype=float) * scale for k, v in keypoints.items()}
-        scaled_parts = {}
-        for part_name, part in (parts or {}).items():
-            part = part.copy()
-            part.apply_scale(scale)
-            scaled_parts[part_name] = part
+        to_tool = _up_rotation(up) * scale  # exact for finite input: entries are 0 and +-scale
+        kps = {k: _as_point(k, v) @ to_tool.T for k, v in keypoints.items()}
         return cls(
-            name=name, mesh=mesh, mass=mass, keypoints=kps, parts=scaled_parts, friction=friction
+            name=name,
+            mesh=_transformed(mesh, to_tool),
+            mass=mass,
+            keypoints=kps,
+            parts={k: _transformed(p, to_tool) for k, p in (parts or {}).items()},
+            friction=friction,
         )
 
     @classmethod
@@ -145,17 +156,25 @@ class Tool:
         scale: float = 1.0,
         name: str | None = None,
         friction: float = 1.0,
+        up: str = "z",
     ) -> Tool:
         """Load a tool mesh from an obj, stl, ply, glb/gltf or off file.
 
+        Vertices at the same position are merged (an STL stores each triangle's corners
+        apart), and vertices that are not finite are dropped with their faces.
+
         Args:
-            path: Mesh file. Its coordinates times ``scale`` must be metres in the tool frame.
+            path: Mesh file. Its coordinates times ``scale`` are metres.
             mass: Total mass [kg].
-            keypoints: At least ``grasp`` and ``contact`` (3,) in the file's units times scale.
+            keypoints: At least ``grasp`` and ``contact`` (3,), in the file's coordinates and
+                units (they get the same ``scale`` and ``up`` turn as the mesh).
             scale: Factor to metres, e.g. 0.001 for a file in millimetres.
             name: Tool name; defaults to the file's stem.
             friction: Sliding friction coefficient.
+            up: The file's up axis: ``"z"`` (the tool frame's own) or ``"y"`` (Blender, glTF
+                and many scanners), which is turned +90 deg about x: (x, y, z) -> (x, -z, y).
         """
+        _up_rotation(up)  # a bad value fails before the file is read
         path = pathlib.Path(path)
         if not path.exists():
             raise ToolError(f"mesh file {str(path)!r} does not exist; check the path")
@@ -165,10 +184,10 @@ class Tool:
                 f"use one of {', '.join(SUPPORTED_FORMATS)}"
             )
         try:
-            mesh = trimesh.load(path, force="mesh", process=True)
+            mesh = load_mesh(path)
         except Exception as exc:  # trimesh raises many types for corrupt files
             raise ToolError(f"could not read mesh {str(path)!r}: {exc}; check the file") from exc
-        if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        if len(mesh.faces) == 0:
             raise ToolError(f"mesh file {str(path)!r} holds no triangles; export a triangle mesh")
         return cls.from_trimesh(
             mesh,
@@ -177,6 +196,7 @@ class Tool:
             name=name or path.stem,
             friction=friction,
             scale=scale,
+            up=up,
         )
 
     @classmethod
@@ -360,14 +380,184 @@ def _check_keypoints_on_mesh(
     mesh: trimesh.Trimesh, keypoints: Mapping[str, np.ndarray], name: str
 ) -> None:
     names = list(keypoints)
-    points = np.array([keypoints[k] for k in names])
-    _, distance, _ = trimesh.proximity.closest_point(mesh, points)
-    inside = mesh.contains(points) if mesh.is_watertight else np.zeros(len(points), dtype=bool)
+    distances = surface_distances(mesh, np.array([keypoints[k] for k in names]))
     tolerance = max(_KEYPOINT_TOLERANCE, 0.02 * float(np.max(mesh.extents)))
-    for kp, dist, is_inside in zip(names, distance, inside, strict=True):
-        if not is_inside and dist > tolerance:
+    for kp, dist in zip(names, distances, strict=True):
+        # Inside a closed mesh is fine at any depth. Asked only when the distance fails: the
+        # ray test builds a spatial index, which takes seconds on a large scan.
+        point = keypoints[kp]
+        if dist > tolerance and not (mesh.is_watertight and mesh.contains(point[None])[0]):
             raise ToolError(
-                f"tool {name!r}: keypoint {kp!r} at {np.round(keypoints[kp], 3).tolist()} m lies "
+                f"tool {name!r}: keypoint {kp!r} at {np.round(point, 3).tolist()} m lies "
                 f"{dist * 100:.1f} cm from the mesh surface (allowed: {tolerance * 100:.1f} cm); "
                 "give keypoints on the tool, in the mesh's frame and units"
             )
+
+
+def surface_distances(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
+    """Exact distances (k,) [m] from points (k, 3) to a mesh's surface.
+
+    The same as a brute-force search (trimesh's r-tree query, seconds to build on a 250k-face
+    scan, can miss the nearest face by a few microns): the nearest vertex bounds a point's
+    distance, so only faces with a corner within that bound plus the longest edge from that
+    corner can hold the closest point, and only those are measured exactly.
+    """
+    vertices = np.asarray(mesh.vertices, dtype=np.float64)
+    faces = np.asarray(mesh.faces)
+    first = vertices[faces[:, 0]]
+    reach = np.sqrt(
+        max(
+            float(np.max(np.sum((vertices[faces[:, 1]] - first) ** 2, axis=1))),
+            float(np.max(np.sum((vertices[faces[:, 2]] - first) ** 2, axis=1))),
+        )
+    )
+    on_surface = np.zeros(len(vertices), dtype=bool)  # a vertex no face uses bounds nothing
+    on_surface[faces] = True
+    out = np.empty(len(points))
+    for i, point in enumerate(np.asarray(points, dtype=np.float64).reshape(-1, 3)):
+        squared = np.sum((vertices - point) ** 2, axis=1)
+        radius = np.sqrt(np.min(squared[on_surface])) + reach
+        near = np.flatnonzero(squared[faces[:, 0]] <= radius**2 * (1.0 + 1e-9))
+        corners = vertices[faces[near]]
+        closest = trimesh.triangles.closest_point(corners, np.tile(point, (len(near), 1)))
+        out[i] = np.sqrt(np.min(np.sum((closest - point) ** 2, axis=1)))
+    return out
+
+
+def load_mesh(path: str | pathlib.Path) -> trimesh.Trimesh:
+    """A mesh file's triangles as one mesh [file units], vertices merged by position.
+
+    Equal to ``trimesh.load(path, force="mesh", process=True)`` for files without per-vertex
+    normals or texture coordinates (at whose seams trimesh keeps vertices apart), and several
+    times faster on large scans: PLY and STL go straight to trimesh's format readers, simple
+    OBJ files (``v`` and triangle ``f`` lines) to a vectorised reader, and only the cleaning
+    collision needs follows (non-finite vertices dropped with their faces, coincident
+    vertices merged). A mesh without triangles comes back empty.
+    """
+    path = pathlib.Path(path)
+    arrays = _read_arrays(path)
+    if arrays is None:  # other formats, and files the fast readers leave to trimesh
+        loaded = trimesh.load(path, force="mesh", process=False)
+        if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
+            return trimesh.Trimesh()  # a point cloud or an empty scene: no triangles
+        arrays = (loaded.vertices, loaded.faces)
+    vertices = np.asarray(arrays[0], dtype=np.float64).reshape(-1, 3)
+    faces = np.asarray(arrays[1], dtype=np.int64).reshape(-1, 3)
+    if len(faces) == 0:
+        return trimesh.Trimesh()
+    finite = np.isfinite(vertices).all(axis=1)
+    if not finite.all():
+        faces = faces[finite[faces].all(axis=1)]
+    vertices, faces = merge_vertices(vertices, faces)
+    return trimesh.Trimesh(vertices, faces, process=False)
+
+
+def _read_arrays(path: pathlib.Path) -> tuple[np.ndarray, np.ndarray] | None:
+    """Vertices (n, 3) and triangles (m, 3) of a PLY, STL or simple OBJ file, else None."""
+    suffix = path.suffix.lower()
+    if suffix == ".obj":
+        return _read_simple_obj(path)
+    if suffix not in (".ply", ".stl"):
+        return None
+    from trimesh.exchange import ply, stl
+
+    with open(path, "rb") as file:
+        kwargs = (ply.load_ply if suffix == ".ply" else stl.load_stl)(file)
+    vertices, faces = kwargs.get("vertices"), kwargs.get("faces")
+    if vertices is None or faces is None or np.shape(faces)[1:] != (3,):
+        return None  # a point cloud, polygons, several solids: trimesh.load handles those
+    return vertices, faces
+
+
+_OBJ_IGNORED = (b"#", b"o ", b"g ", b"s ", b"mtllib", b"usemtl")  # no effect on geometry
+
+
+def _read_simple_obj(path: pathlib.Path) -> tuple[np.ndarray, np.ndarray] | None:
+    """An OBJ of ``v x y z`` and ``f a b c`` lines (``a/t/n`` allowed) read with numpy.
+
+    None for anything else (texture or normal records, polygons, negative indices, several
+    objects), which trimesh's reader then handles; on the files it reads, the result is the
+    same as trimesh's.
+    """
+    lines = path.read_bytes().splitlines()
+    v_lines = [line[2:] for line in lines if line[:2] == b"v "]
+    f_lines = [line[2:] for line in lines if line[:2] == b"f "]
+    rest = [line.strip() for line in lines if line[:2] not in (b"v ", b"f ")]
+    objects = sum(line[:2] in (b"o ", b"g ") for line in rest)
+    if objects > 1 or any(line and not line.startswith(_OBJ_IGNORED) for line in rest):
+        return None
+    joined = b" ".join(f_lines)
+    if b"/" in joined:
+        joined = re.sub(rb"/\S*", b"", joined)
+    with warnings.catch_warnings():
+        # fromstring stops at the first token that is not a number, with a warning; the
+        # length checks below see that.
+        warnings.simplefilter("ignore")
+        coords = np.fromstring(b" ".join(v_lines), dtype=np.float64, sep=" ")
+        index = np.fromstring(joined, dtype=np.int64, sep=" ")
+    if len(coords) != 3 * len(v_lines) or len(index) != 3 * len(f_lines):
+        return None  # colours after x y z, polygons, comments at line ends
+    if len(index) and (index.min() < 1 or index.max() > len(v_lines)):
+        return None
+    return coords.reshape(-1, 3), index.reshape(-1, 3) - 1
+
+
+def merge_vertices(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Merge vertices (n, 3) at the same position (to 1e-8 units) and drop unreferenced ones.
+
+    The same result as trimesh's ``merge_vertices`` (first occurrences kept, in their order),
+    with a hash sort of one integer per vertex instead of a sort of 24-byte rows.
+    """
+    used = np.zeros(len(vertices), dtype=bool)
+    used[faces] = True
+    index = np.flatnonzero(used)
+    digits = trimesh.util.decimal_to_digits(trimesh.tol.merge)
+    rows = np.round(vertices[index] * 10.0**digits).astype(np.int64)
+    keys = _row_hash(rows)
+    order = np.argsort(keys)
+    sorted_keys = keys[order]
+    new_key = np.r_[True, sorted_keys[1:] != sorted_keys[:-1]]
+    starts = np.flatnonzero(new_key)
+    group = np.cumsum(new_key) - 1  # group of each sorted row
+    ordered = rows[order]
+    if np.any(np.any(ordered[1:] != ordered[:-1], axis=1) & ~new_key[1:]):
+        # Two positions share a hash (improbable): fall back to trimesh's exact row sort.
+        mesh = trimesh.Trimesh(vertices, faces, process=False)
+        mesh.merge_vertices()
+        return np.asarray(mesh.vertices), np.asarray(mesh.faces)
+    first = np.minimum.reduceat(order, starts)  # each position's first occurrence
+    rank = np.empty(len(first), dtype=np.int64)
+    rank[np.argsort(first)] = np.arange(len(first))
+    new_index = np.zeros(len(vertices), dtype=np.int64)
+    new_index[index[order]] = rank[group]
+    return vertices[index[np.sort(first)]], new_index[faces]
+
+
+def _row_hash(rows: np.ndarray) -> np.ndarray:
+    """A 64-bit hash (n,) of integer rows (n, 3): multiply-xorshift per column, wrapping."""
+    h = np.full(len(rows), 0x9E3779B97F4A7C15, dtype=np.uint64)
+    for column, odd in zip(rows.T, _ROW_MIX, strict=True):
+        h = (h ^ column.astype(np.uint64)) * np.uint64(odd)
+        h ^= h >> np.uint64(31)
+    return h
+
+
+_ROW_MIX = (0xBF58476D1CE4E5B9, 0x94D049BB133111EB, 0xC2B2AE3D27D4EB4F)  # odd 64-bit constants
+
+
+def _up_rotation(up: str) -> np.ndarray:
+    key = up.lower() if isinstance(up, str) else up
+    if key not in UP_AXES:
+        raise ToolError(
+            f"up must be one of {', '.join(repr(k) for k in UP_AXES)} (the file's up axis), "
+            f"got {up!r}"
+        )
+    return UP_AXES[key]
+
+
+def _transformed(mesh: trimesh.Trimesh, matrix: np.ndarray) -> trimesh.Trimesh:
+    """A copy of a mesh's geometry with its vertices multiplied by ``matrix`` (3, 3)."""
+    vertices = np.asarray(mesh.vertices, dtype=np.float64)
+    if not np.array_equal(matrix, np.eye(3)):
+        vertices = vertices @ matrix.T
+    return trimesh.Trimesh(vertices.copy(), np.asarray(mesh.faces).copy(), process=False)

@@ -111,9 +111,10 @@ def make_tool(name: str) -> Tool:
 def load_tool_file(path: str | pathlib.Path) -> Tool:
     """Load a tool from a JSON description, or from a mesh with a ``<stem>.json`` sidecar.
 
-    The JSON holds ``mass`` [kg], ``keypoints`` ({name: [x, y, z]} in mesh units), and
-    optionally ``mesh`` (path relative to the JSON; required when the JSON is given directly),
-    ``scale`` (to metres), ``name`` and ``friction``.
+    The JSON holds ``mass`` [kg], ``keypoints`` ({name: [x, y, z]} in the mesh file's
+    coordinates and units), and optionally ``mesh`` (path relative to the JSON; required when
+    the JSON is given directly), ``scale`` (to metres), ``up`` (the file's up axis, ``"z"`` or
+    ``"y"``), ``name`` and ``friction``.
     """
     path = pathlib.Path(path)
     if path.suffix.lower() == ".json":
@@ -147,4 +148,5 @@ def load_tool_file(path: str | pathlib.Path) -> Tool:
         scale=spec.get("scale", 1.0),
         name=spec.get("name"),
         friction=spec.get("friction", 1.0),
+        up=spec.get("up", "z"),
     )
