@@ -87,9 +87,13 @@ def mesh_digest(mesh: trimesh.Trimesh) -> str:
 
 @functools.lru_cache(maxsize=1)
 def _library_versions() -> str:
-    return "|".join(
-        f"{name}={importlib.metadata.version(name)}" for name in ("coacd", "fast-simplification")
-    )
+    versions = []
+    for name in ("coacd", "fast-simplification"):
+        try:
+            versions.append(f"{name}={importlib.metadata.version(name)}")
+        except importlib.metadata.PackageNotFoundError:  # run from a source tree
+            versions.append(f"{name}=unknown")
+    return "|".join(versions)
 
 
 def cache_key(mesh: trimesh.Trimesh, settings: DecompositionSettings) -> str:
