@@ -32,6 +32,7 @@ _OBJECT_MODULES = (
     "toolanalogy_envs.objects.library_pull",
     "toolanalogy_envs.objects.library_scoop",
     "toolanalogy_envs.objects.library_reach",
+    "toolanalogy_envs.objects.zoo",
 )
 
 
@@ -43,8 +44,9 @@ class ToolEntry:
         name: Registry name, e.g. ``"hockey_stick"``.
         builder: Zero-argument function returning the Tool.
         tasks: Tasks the object is meant for (``"pull"``, ``"scoop"``, ``"reach"``).
-        role: ``"source"`` (a task's source tool), ``"variant"`` (a test counterfactual) or
-            ``"library"`` (an everyday candidate object).
+        role: ``"source"`` (a task's source tool), ``"variant"`` (a test counterfactual),
+            ``"library"`` (an everyday candidate object) or ``"zoo"`` (a real-style mesh the
+            skills were not written for).
         description: One line for humans.
     """
 
@@ -56,12 +58,15 @@ class ToolEntry:
 
 
 _REGISTRY: dict[str, ToolEntry] = {}
+#: What a registered tool is for: a task's source tool, a test counterfactual of it, an
+#: everyday library object, or a real-style zoo mesh (toolanalogy_envs.objects.zoo).
+ROLES = ("source", "variant", "library", "zoo")
 
 
 def register_tool(name: str, *, tasks: tuple[str, ...], role: str, description: str = ""):
     """Decorator registering a zero-argument tool builder under ``name``."""
-    if role not in ("source", "variant", "library"):
-        raise ValueError(f"role must be source, variant or library, got {role!r}")
+    if role not in ROLES:
+        raise ValueError(f"role must be one of {', '.join(ROLES)}, got {role!r}")
 
     def decorator(builder: Callable[[], Tool]) -> Callable[[], Tool]:
         doc = (builder.__doc__ or "").strip().splitlines()
