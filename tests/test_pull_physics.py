@@ -13,7 +13,8 @@ import pytest
 import trimesh
 
 import toolanalogy_envs as te
-from toolanalogy_envs.skills.pull import PullSkill, handle_axis, tool_surface_points
+from toolanalogy_envs.skills.geometry import handle_axis, tool_surface_points
+from toolanalogy_envs.skills.pull import PullSkill
 from toolanalogy_envs.tasks.pull import REACH_RADIUS, ToolPullEnv
 
 SEEDS = range(10)
@@ -196,9 +197,9 @@ def test_reset_draws_puck_and_tool_within_their_10_cm_squares(env):
     for seed in range(20):
         env.reset(seed=seed)
         puck = env.puck_pose()[0]
-        tool = env.tool_pose()[0]
+        grasp = env.tool_keypoints_world()["grasp"]
         assert np.all(np.abs(puck[:2] - lay.puck_center) <= lay.placement_half_range + 1e-9)
-        assert np.all(np.abs(tool[:2] - lay.tool_center) <= lay.placement_half_range + 1e-9)
+        assert np.all(np.abs(grasp[:2] - lay.grasp_center) <= lay.placement_half_range + 1e-9)
         assert np.hypot(*puck[:2]) > 0.9  # beyond the arm's ~0.8 m top-down reach
 
 

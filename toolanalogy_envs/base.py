@@ -17,6 +17,7 @@ import numpy as np
 from gymnasium.utils import EzPickle
 
 from toolanalogy_envs.camera import depth_to_points
+from toolanalogy_envs.recording import FrameRecorder
 from toolanalogy_envs.robots import robot_spec
 from toolanalogy_envs.scene import TOOL_BODY, TOOL_JOINT, add_tool_body, tool_geom_prefix
 from toolanalogy_envs.tool import Tool
@@ -144,6 +145,7 @@ class ToolEnv(gym.Env, EzPickle):
         self._kp_local = np.array([self.tool.keypoints[k] for k in self._kp_names])  # (k, 3)
         self._obs_kp = np.array([self._kp_names.index("grasp"), self._kp_names.index("contact")])
         self._renderer: mujoco.Renderer | None = None
+        self._recorder: FrameRecorder | None = None
         self._unstable = False
         self._memo: dict[str, Any] = {}
         self._memo_time = -1.0
@@ -173,14 +175,28 @@ class ToolEnv(gym.Env, EzPickle):
         raise NotImplementedError
 
     # ------------------------------------------------------------------ tool state
-    def place_tool(self, xy: np.ndarray, yaw: float, surface_z: float) -> None:
-        """Put the tool at rest: frame origin over ``xy`` [m], rotated by ``yaw`` [rad] about z,
-        its lowest point on the surface at height ``surface_z`` [m], at rest."""
+    def place_tool(self, xy: np.ndarray, yaw: float, surface_z: float,
+                   anchor: np.ndarray | None = None) -> None:
+        """Put the tool at rest on a surface, turned by ``yaw`` [rad] about z.
+
+        Args:
+            xy: Where [m] the anchor point lands (horizontally).
+            yaw: Rotation of the tool frame about the vertical [rad].
+            surface_z: Height [m] of the surface; the tool's lowest point rests on it.
+            anchor: Tool-frame point (3,) [m] placed over ``xy`` (its height is ignored);
+                None is the tool frame's origin. Tasks anchor a tool at a keypoint, so where
+                a mesh file puts its origin does not matter.
+        """
         q = self.data.qpos
         half = 0.5 * yaw
+        origin = np.asarray(xy, dtype=float)[:2].copy()
+        if anchor is not None:
+            c, s = np.cos(yaw), np.sin(yaw)
+            a = np.asarray(anchor, dtype=float)
+            origin -= (c * a[0] - s * a[1], s * a[0] + c * a[1])
         q[self._tool_qadr : self._tool_qadr + 3] = (
-            xy[0],
-            xy[1],
+            origin[0],
+            origin[1],
             surface_z + self.tool.rest_height(),
         )
         q[self._tool_qadr + 3 : self._tool_qadr + 7] = (np.cos(half), 0.0, 0.0, np.sin(half))
@@ -260,7 +276,18 @@ class ToolEnv(gym.Env, EzPickle):
         """Advance the physics ``n`` steps; returns False (and flags instability) on blow-up."""
         if self._unstable:
             return False
-        mujoco.mj_step(self.model, self.data, n)
+        recorder = self._recorder
+        if recorder is None:
+            mujoco.mj_step(self.model, self.data, n)
+        else:  # the same steps, cut where the recorder wants a frame
+            dt = self.model.opt.timestep
+            while n > 0:
+                recorder.capture()
+                to_frame = (recorder.next_time - self.data.time) / dt
+                chunk = min(n, max(1, int(np.ceil(to_frame - 1e-6))))
+                mujoco.mj_step(self.model, self.data, chunk)
+                n -= chunk
+            recorder.capture()
         if not self._is_stable():
             self._unstable = True
             return False
@@ -289,6 +316,21 @@ class ToolEnv(gym.Env, EzPickle):
             self._memo[key] = compute()
         return self._memo[key]
 
+    def record(self, fps: float = 20.0, camera: str | None = None) -> FrameRecorder:
+        """Start recording frames of ``camera`` every ``1 / fps`` s of simulated time.
+
+        Every later :meth:`physics_step` (the skills' and the actions' alike) renders frames
+        as the simulation passes their times; the physics is stepped exactly as without
+        recording. Returns the recorder; :meth:`stop_recording` detaches it.
+        """
+        self._recorder = FrameRecorder(self, fps, camera)
+        return self._recorder
+
+    def stop_recording(self) -> FrameRecorder | None:
+        """Detach and return the recorder (None if none was attached)."""
+        recorder, self._recorder = self._recorder, None
+        return recorder
+
     @property
     def unstable(self) -> bool:
         """True once the simulation has blown up in this episode."""
@@ -297,6 +339,21 @@ class ToolEnv(gym.Env, EzPickle):
     def evaluate(self) -> dict[str, Any]:
         """The task's success test and metrics for the current state."""
         return self._get_info(self._evaluate())
+
+    def explain(self, metrics: dict[str, Any], success: bool) -> str:
+        """One line on how a skill rollout ended: why it failed, or what it achieved.
+
+        Args:
+            metrics: The rollout's metrics (the skill's and :meth:`evaluate`'s together).
+            success: The success test's verdict.
+        """
+        if metrics.get("unstable"):
+            return "the simulation became unstable"
+        return self._explain(metrics, success)
+
+    def _explain(self, metrics: dict[str, Any], success: bool) -> str:
+        """Task hook for :meth:`explain` (stable rollouts only)."""
+        return "the success test held" if success else "the success test did not hold"
 
     def _get_info(self, evaluation: dict[str, Any]) -> dict[str, Any]:
         info = dict(evaluation)

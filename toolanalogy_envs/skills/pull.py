@@ -1,43 +1,55 @@
-"""PullSkill: the paper's two-keypoint pulling controller for the Panda.
+"""PullSkill: the paper's two-keypoint pulling controller for the Panda, planned from geometry.
 
-The robot grasps the tool top-down at its ``grasp`` keypoint, lifts it, carries its ``contact``
-keypoint behind the puck and pulls it back towards the robot. Every phase is planned from the
-state the physics produced (keypoints, tool pose in the hand, puck pose), with mink IK, and
-executed through the arm's joint position actuators and the gripper servo; nothing is welded
-or teleported, so a tool that slips, tilts, is too heavy or too thick fails by itself.
+The robot grasps the tool top-down at its ``grasp`` keypoint, lifts it, brings the part near its
+``contact`` keypoint behind the puck and pulls the puck back towards the robot. The keypoints
+only say where to hold the tool and which part does the work; the rest comes from the mesh
+(:mod:`toolanalogy_envs.skills.geometry`), so a user's keypoint a centimetre or two off, on a
+surface instead of an axis, still gives a working plan. Every phase is planned from the state
+the physics produced (tool pose in the hand, puck pose) with mink IK and executed through the
+arm's joint position actuators and the gripper servo; nothing is welded or teleported, so a
+tool that slips, tilts, is too heavy or too thick fails by itself.
 
 Phases:
-    1. Handle axis: principal axis of the tool surface near ``grasp`` (local geometry, so it
-       works for any mesh); the fingers close across it, pointing down.
-    2. Approach above the grasp point, descend, close the gripper, lift.
-    3. Measure the tool's pose in the hand. Choose the pulling line: it runs through the puck
-       along the handle (axis at the grasp, oriented towards ``contact``), turned about the
-       vertical from the robot-to-puck direction by the smallest yaw for which the hand stays
-       in the arm's workspace (``hand_min_radius``..``hand_max_radius`` from the robot's axis,
-       and IK finds the arm poses) from landing to the end of the pull. A short tool keeps the
-       radial line; a long one is held at an angle, so the hand passes beside the robot
-       instead of through its base. The yaw comes from the measured tool geometry only.
+    1. Handle: the principal axis of the tool surface near ``grasp``, and the cross-section
+       there; the fingers close across the axis at the section's widest level (a round
+       handle's axis height), pointing down.
+    2. Approach above that point, descend (stopping on contact), close the gripper, lift.
+    3. Measure the tool's pose in the hand and take its outline at the puck's height. Find
+       where a puck would come to rest against it when the tool is dragged towards the robot
+       (:func:`~toolanalogy_envs.skills.geometry.catch_targets`: a crook, a blade's face near
+       its heel, away from a tip it would slide off), near ``contact``. Choose the pulling line
+       through the puck along the handle, turned about the vertical by the smallest yaw that
+       keeps the hand in the arm's workspace (``hand_min_radius``..``hand_max_radius`` from the
+       robot's axis, checked with IK) from landing to the end of the pull: a long tool is held
+       at an angle so the hand passes beside the robot instead of through its base.
     4. Carry the tool over its landing point (slowed so its far end is not swung fast),
-       re-measure it in the hand and correct, then lower it where its footprint clears the
-       puck: beside it (then slide in) or beyond it along the handle (then the pull itself
-       brings the hook round the puck, as a crook closed on both sides needs). It is never
-       swept across the puck, and only slid in if the arm reached the landing pose.
+       re-measure it in the hand and correct, then lower it where its outline clears the puck:
+       beside it (then slide in) or beyond it along the handle (then the pull itself brings the
+       hook round the puck, as a crook closed on both sides needs). It is never swept across
+       the puck, and only slid in if the arm reached the landing pose.
     5. Pull along the line until the puck would be ``pull_to_radius`` from the robot's axis.
+       If the puck came in but stopped outside the reach line (it slipped along the face, or
+       the arm ran out of room), plan again from where it lies and pull again, up to
+       ``max_strokes`` times.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import logging
 from typing import Any
 
 import mink
 import numpy as np
-import trimesh
 
 from toolanalogy_envs.skills.base import PandaSkill, top_down_rotation
+from toolanalogy_envs.skills.geometry import (
+    catch_targets,
+    grasp_section,
+    handle_axis,
+    tool_surface_points,
+)
 
-__all__ = ["PullSkill", "PullSkillConfig", "handle_axis", "tool_surface_points"]
+__all__ = ["PullSkill", "PullSkillConfig"]
 
 _WAYPOINT_SPACING = 0.02  # [m] distance between IK waypoints along a line
 _IK_ITERATIONS = 10  # IK iterations per waypoint (warm-started, so few are needed when reachable)
@@ -67,6 +79,10 @@ class PullSkillConfig:
         sweep_clearance: Least gap kept between the tool and the puck while it is slid or
             pulled into place [m].
         corrections: Re-measure-and-correct steps above the landing point.
+        max_strokes: Most pulls: a stroke that brought the puck in by ``min_stroke_progress``
+            but left it outside the reach line is followed by another, planned from where the
+            puck and the tool now are.
+        min_stroke_progress: Least progress [m] towards the robot that earns another stroke.
         max_arm_checks: Most yaws whose TCP path is verified with IK.
         max_beyond_offset: Largest offset of the landing point past the target, along the
             handle [m].
@@ -74,6 +90,13 @@ class PullSkillConfig:
         speed: TCP speed of free moves [m/s].
         slow_speed: TCP speed near the table, for sliding and pulling [m/s].
         handle_radius: Least radius of the neighbourhood used to find the handle axis [m].
+        height_margin: Tool points up to this much above the puck's top count as its outline
+            at the puck's height [m].
+        catch_friction: Face slope the puck is taken to stay put on when pushed (see
+            :func:`~toolanalogy_envs.skills.geometry.catch_targets`).
+        catch_margin: Lateral margin [m] beyond which a resting place's closeness to the
+            contact keypoint decides between resting places.
+        catch_candidates: Most resting places tried for a plan that keeps the hand in reach.
     """
 
     approach_height: float = 0.08
@@ -92,53 +115,28 @@ class PullSkillConfig:
     max_pull_yaw: float = 60.0
     sweep_clearance: float = 0.002
     corrections: int = 2
+    max_strokes: int = 3
+    min_stroke_progress: float = 0.03
     max_arm_checks: int = 25
     close_time: float = 0.35
     speed: float = 0.7
     slow_speed: float = 0.4
     handle_radius: float = 0.05
+    height_margin: float = 0.002
+    catch_friction: float = 0.5
+    catch_margin: float = 0.05
+    catch_candidates: int = 3
 
 
-_POINTS_CACHE: dict[str, np.ndarray] = {}
-
-
-def tool_surface_points(tool) -> np.ndarray:
-    """Deterministic surface samples (n, 3) [m] of a tool, tool frame (cached per tool)."""
-    points = _POINTS_CACHE.get(tool.content_hash)
-    if points is None:
-        # Even sampling may return a few points short of 3000; trimesh logs that as a warning,
-        # which is noise here.
-        trimesh_log = logging.getLogger("trimesh")
-        level = trimesh_log.level
-        trimesh_log.setLevel(logging.ERROR)
-        try:
-            samples, _ = trimesh.sample.sample_surface_even(tool.mesh, 3000, seed=0)
-        finally:
-            trimesh_log.setLevel(level)
-        points = np.vstack([samples, tool.mesh.vertices])
-        if len(_POINTS_CACHE) > 64:
-            _POINTS_CACHE.clear()
-        _POINTS_CACHE[tool.content_hash] = points
-    return points
-
-
-def handle_axis(points: np.ndarray, grasp: np.ndarray, min_radius: float = 0.05) -> np.ndarray:
-    """Unit direction (3,) of the handle at ``grasp``: the principal axis of nearby surface.
-
-    Args:
-        points: Surface points (n, 3) [m], any frame.
-        grasp: The grasp point (3,) [m], same frame.
-        min_radius: Least neighbourhood radius [m]; it grows to three times the distance from
-            ``grasp`` to the surface, so a thick handle still shows its length.
-    """
-    dist = np.linalg.norm(points - grasp, axis=1)
-    radius = max(min_radius, 3.0 * float(dist.min()))
-    near = points[dist <= radius]
-    if len(near) < 3:
-        return np.array([1.0, 0.0, 0.0])
-    centred = near - near.mean(axis=0)
-    _, vecs = np.linalg.eigh(centred.T @ centred)
-    return vecs[:, -1]
+def _spread(targets: list, count: int, apart: float = 0.03) -> list:
+    """The first ``count`` targets (best first) that lie at least ``apart`` [m] from each other."""
+    chosen: list = []
+    for target in targets:
+        if all(np.linalg.norm(target.position - c.position) >= apart for c in chosen):
+            chosen.append(target)
+            if len(chosen) == count:
+                break
+    return chosen
 
 
 def _rot_z(angle: float) -> np.ndarray:
@@ -162,6 +160,7 @@ class PullSkill(PandaSkill):
         self.close_gripper = grasp
         self.points = tool_surface_points(env.tool)  # (n, 3) [m] tool frame
         self.axis_local = np.array([1.0, 0.0, 0.0])  # handle direction, tool frame (set in run)
+        self.grasp_local = np.zeros(3)  # handle centre the fingers closed on, tool frame
 
     # ------------------------------------------------------------------ helpers
     def _move(self, position: np.ndarray, rotation: np.ndarray, speed: float,
@@ -249,42 +248,68 @@ class PullSkill(PandaSkill):
         Returns:
             Metrics measured along the way (lengths [m], angles [deg]):
             ``descent_blocked`` (the fingers hit something on the way down to the grasp),
-            ``grasp_width`` (finger gap after closing), ``lift_clearance`` (the tool's lowest
+            ``grasp_offset`` (keypoint to the handle centre the fingers aimed at),
+            ``grasp_section_width`` (the handle's width there), ``grasp_width`` (finger gap
+            after closing), ``lift_clearance`` (the tool's lowest
             point over the table after the lift), ``tool_lifted`` (how much that point rose),
             ``tool_tilt`` (downward pitch of grasp->contact after the lift),
-            ``held_after_lift``, ``side_offset`` / ``beyond_offset`` (offsets of the lowering
+            ``held_after_lift``, ``catch_found`` (some face of the tool can hold the puck),
+            ``catch_offset`` (that face's distance from the contact keypoint),
+            ``side_offset`` / ``beyond_offset`` (offsets of the lowering
             point from the target, sideways / past it along the handle), ``pull_yaw`` (the
             pulling line's yaw from the radial, [deg]), ``reach_margin`` (planned TCP radius
             margin [m], negative when no yaw fits and the radial pull is used),
             ``placement_error`` / ``placement_reached`` (TCP error at the lowering pose),
             ``contact_reach`` (contact keypoint's distance from the robot axis before the
             pull), ``contact_beyond_puck`` (how far past the puck centre, along the
-            pulling line, the contact got), ``ik_failures`` and ``skill_completed``
-            (False: the sim blew up).
+            pulling line, the contact got), ``face_beyond_puck`` (the same for the catching
+            face; it was aimed at ``puck_radius + behind_margin``), ``strokes`` (pulls made),
+            ``ik_failures`` and
+            ``skill_completed`` (False: the sim blew up). Per-stroke values are the last
+            stroke's.
         """
+        env, cfg = self.env, self.config
         m: dict[str, Any] = {"descent_blocked": False}
         self.metrics = m
         ok = self._grasp_and_lift(m)
-        if ok:
+        m["strokes"] = 0
+        while ok and m["strokes"] < cfg.max_strokes:
+            before = float(np.hypot(*env.puck_pose()[0][:2]))
             ok = self._place_and_pull(m)
+            m["strokes"] += 1
+            after = float(np.hypot(*env.puck_pose()[0][:2]))
+            # Another stroke only where this one brought the puck in but not far enough, with
+            # the tool still in the hand (a person pulls again from where the puck now lies).
+            if after <= env.reach_radius or before - after < cfg.min_stroke_progress:
+                break
+            if not env.tool_held():
+                break
         m["ik_failures"] = self.ik_failures
         m["skill_completed"] = bool(ok)
         return m
 
     def _grasp_and_lift(self, m: dict[str, Any]) -> bool:
         env, cfg = self.env, self.config
-        kps = env.tool_keypoints_world()
-        grasp = kps["grasp"]
-        pts = self._tool_points_world()
         tool = env.tool
+        tool_pos, tool_rot = env.tool_pose()
+        pts = self._tool_points_world()
         axis_local = handle_axis(self.points, tool.keypoints["grasp"], cfg.handle_radius)
         if np.dot(axis_local, tool.keypoints["contact"] - tool.keypoints["grasp"]) < 0:
             axis_local = -axis_local
         self.axis_local = axis_local  # handle direction in the tool frame, towards the contact
-        axis = env.tool_pose()[1] @ axis_local
+        axis = tool_rot @ axis_local
         closing = np.cross([0.0, 0.0, 1.0], axis)
         if np.linalg.norm(closing[:2]) < 1e-6:  # a vertical handle: close along world y
             closing = np.array([0.0, 1.0, 0.0])
+        # Aim the fingers at the handle's centre line through the keypoint, wherever on the
+        # handle the keypoint was put (its axis, its top face, its side).
+        section = grasp_section(self.points, tool.keypoints["grasp"],
+                                tool_rot.T @ np.cross(closing, [0.0, 0.0, 1.0]),
+                                up=tool_rot.T @ np.array([0.0, 0.0, 1.0]))
+        self.grasp_local = section.centre
+        m["grasp_offset"] = section.offset  # [m] keypoint to the handle's centre line
+        m["grasp_section_width"] = section.width  # [m] what the fingers straddle
+        grasp = tool_pos + tool_rot @ section.centre
         _, cur_rot = env.tcp_pose()
         rot_a, rot_b = top_down_rotation(closing), top_down_rotation(-closing)
         rot = rot_a if np.trace(cur_rot.T @ rot_a) >= np.trace(cur_rot.T @ rot_b) else rot_b
@@ -326,7 +351,9 @@ class PullSkill(PandaSkill):
         (a crook closed on both sides cannot be slid in sideways, only entered along the
         handle). A candidate is kept if the tool lands at least ``side_clearance`` from the
         puck and neither the slide nor the pull's approach to the target crosses it (gap above
-        ``sweep_clearance``). With none (a tool whose target overlaps the puck, such as a
+        ``sweep_clearance``; if no candidate keeps that, the search is repeated for paths that
+        only just miss the puck, as into a crook barely wider than it). With none (a tool
+        whose target overlaps the puck, such as a
         straight rod), the tool is lowered at the first spot beside the puck and pulled from
         there: it is never swept across the puck.
 
@@ -348,24 +375,28 @@ class PullSkill(PandaSkill):
             diff = foot0[None, :, :] + offsets[:, None, :]
             return np.sqrt(np.min(np.einsum("mni,mni->mn", diff, diff), axis=1)) - r_puck
 
-        def clear(start: np.ndarray, end: np.ndarray) -> bool:
+        def clear(start: np.ndarray, end: np.ndarray, threshold: float) -> bool:
             # 1 cm steps: a wall thinner than that still overlaps the 7 cm puck for 8 cm.
             n = max(1, int(np.ceil(np.linalg.norm(end - start) / 0.01)))
             t = np.linspace(0.0, 1.0, n + 1)[1:, None]
-            return bool(np.all(gap(start + t * (end - start)) > cfg.sweep_clearance))
+            return bool(np.all(gap(start + t * (end - start)) > threshold))
 
         steps = np.round(np.arange(0.0, cfg.max_side_offset + 1e-9, 0.01), 3)
         beyond = np.round(np.arange(0.0, cfg.max_beyond_offset + 1e-9, 0.01), 3)
         fallback = None
-        if gap(np.zeros((1, 2)))[0] > cfg.sweep_clearance:  # else every path ends in the puck
+        # A path that keeps sweep_clearance is preferred; a crook barely wider than the puck
+        # is entered along a path that only just misses it.
+        for threshold in (cfg.sweep_clearance, 0.0):
+            if gap(np.zeros((1, 2)))[0] <= threshold:  # every path ends in the puck
+                continue
             for k in beyond:
                 line = np.array([k, 0.0])
-                if not clear(line, np.zeros(2)):
+                if not clear(line, np.zeros(2), threshold):
                     continue
                 lands = np.array([[k, j] for step in steps
                                   for j in ((step, -step) if step else (0.0,))])
                 for land in lands[gap(lands) > cfg.side_clearance]:
-                    if clear(land, line):
+                    if clear(land, line, threshold):
                         return land, line - land
         for step in steps:
             for j in (step, -step):
@@ -462,11 +493,11 @@ class PullSkill(PandaSkill):
         rel_pts0 = (pts - contact) @ turn0.T
         rel_tcp0 = turn0 @ (tcp_pos - contact)
         basis = np.vstack([radial[:2], side[:2]])  # world xy -> (along the handle, left of it)
-        land_ds, slide_ds = self._plan_placement(rel_pts0[:, :2] @ basis.T, r_puck)
-        target0 = np.array([r_puck + cfg.behind_margin, 0.0])  # contact past the puck centre
-        land0 = basis.T @ (target0 + land_ds)  # contact landing point - puck, radial frame
-        slide0 = basis.T @ slide_ds
-        # Then turn the pulling line (and the tool with it) just enough to keep the hand in reach.
+        # The tool's outline at the puck's height while it is pulled (its lowest point
+        # table_clearance above the table), in the (along the handle, left) frame.
+        reach_up = 2 * env.layout.puck_half_height - cfg.table_clearance + cfg.height_margin
+        low = rel_pts0[:, 2] <= rel_pts0[:, 2].min() + reach_up
+        foot = rel_pts0[low, :2] @ basis.T
         prefer = 1.0 if np.dot(tcp_pos[:2], side[:2]) <= 0.0 else -1.0  # hand stays on its side
         z = cfg.table_clearance - rel_pts0[:, 2].min()  # contact height while pulling [m]
         tcp_z = z + rel_tcp0[2]
@@ -485,8 +516,33 @@ class PullSkill(PandaSkill):
                 q = result.q
             return True
 
-        yaw, pull, margin = self._choose_pull_yaw(puck[:2], rel_tcp0[:2], land0, slide0, prefer,
-                                                  arm_can_follow)
+        # Where the puck would come to rest against the tool (a crook, the blade's face near
+        # its heel, ...), near the contact keypoint; the plan puts a face point just in front
+        # of that resting place where the contact keypoint would otherwise go. Several
+        # resting places are tried, best first, until one keeps the hand in reach.
+        targets = catch_targets(foot, r_puck, np.zeros(2), friction=cfg.catch_friction,
+                                max_margin=cfg.catch_margin)
+        faces = [t.position + (r_puck, 0.0) for t in _spread(targets, cfg.catch_candidates)]
+        best = None
+        for face in faces or [np.zeros(2)]:
+            rel_tcp = rel_tcp0 - np.append(basis.T @ face, 0.0)
+            land_ds, slide_ds = self._plan_placement(foot - face, r_puck)
+            target0 = np.array([r_puck + cfg.behind_margin, 0.0])  # face past the puck centre
+            land0 = basis.T @ (target0 + land_ds)  # face landing point - puck, radial frame
+            slide0 = basis.T @ slide_ds
+            # Turn the pulling line (and the tool with it) just enough to keep the hand in reach.
+            yaw, pull, margin = self._choose_pull_yaw(puck[:2], rel_tcp[:2], land0, slide0,
+                                                      prefer, arm_can_follow)
+            if best is None or margin > best[0]:
+                best = (margin, face, rel_tcp, land_ds, land0, slide0, yaw, pull)
+            if margin >= 0.0:
+                break
+        margin, face, rel_tcp0, land_ds, land0, slide0, yaw, pull = best
+        m["catch_found"] = bool(faces)
+        m["catch_offset"] = float(np.linalg.norm(face))  # [m] catching face to the contact
+        tool_pos, tool_rot = env.tool_pose()
+        face_world = contact + turn0.T @ np.append(basis.T @ face, 0.0)
+        face_local = tool_rot.T @ (face_world - tool_pos)  # the catching face, tool frame
         rot = _rot_z(yaw)
         turn = rot @ turn0
         rel_tcp = rot @ rel_tcp0
@@ -513,12 +569,12 @@ class PullSkill(PandaSkill):
         # above the landing point and correct the hand pose (closed loop, as with a camera).
         for _ in range(cfg.corrections):
             tcp_pos, tcp_rot = env.tcp_pose()
-            contact = env.tool_keypoints_world()["contact"]
-            along = (env.tool_pose()[1] @ self.axis_local)[:2]
+            tool_pos, tool_rot = env.tool_pose()
+            along = (tool_rot @ self.axis_local)[:2]
             if np.linalg.norm(along) < 1e-6:
                 break
             fix = _rot_z(np.arctan2(d[1], d[0]) - np.arctan2(along[1], along[0]))
-            rel_tcp = fix @ (tcp_pos - contact)
+            rel_tcp = fix @ (tcp_pos - (tool_pos + tool_rot @ face_local))
             hand_rot = fix @ tcp_rot
             if not self._move(tcp_for(over), hand_rot, cfg.slow_speed, settle=0.1):
                 return False
@@ -536,6 +592,9 @@ class PullSkill(PandaSkill):
         puck_now, _ = env.puck_pose()
         m["contact_reach"] = float(np.hypot(placed[0], placed[1]))  # [m] from the robot axis
         m["contact_beyond_puck"] = float(np.dot(placed[:2] - puck_now[:2], d[:2]))  # [m]
+        tool_pos, tool_rot = env.tool_pose()
+        face_now = tool_pos + tool_rot @ face_local
+        m["face_beyond_puck"] = float(np.dot(face_now[:2] - puck_now[:2], d[:2]))  # [m]
         # Pull along the handle from wherever the tool got to (an arm that could not reach the
         # planned pose does not swoop down onto the puck on the way back).
         tcp_now, _ = env.tcp_pose()

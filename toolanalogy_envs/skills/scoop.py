@@ -44,7 +44,12 @@ from typing import Any
 import numpy as np
 
 from toolanalogy_envs.skills.base import PandaSkill, _slerp_rot, top_down_rotation
-from toolanalogy_envs.skills.pull import handle_axis, tool_surface_points
+from toolanalogy_envs.skills.geometry import (
+    grasp_section,
+    handle_axis,
+    tool_surface_points,
+    working_tip,
+)
 
 __all__ = ["ScoopSkill", "ScoopSkillConfig"]
 
@@ -101,6 +106,9 @@ class ScoopSkillConfig:
     dip_speed: float = 0.15  # [m/s] descent speed while searching for candy
     dig_depth: float = 0.05  # extra descent after the first tool-candy contact (floor permitting)
     floor_clearance: float = 0.008  # gap kept between the tool (and fingers) and the bowl
+    container_clearance: float = 0.015  # the same for a tool dipped past vertical (a container
+    # with its opening forward): wider than a candy (1.4 cm), because a candy caught between
+    # its blunt rim or body and the bowl wedges there and pries the tool out of the fingers
     # 5. scoop: turn while skimming the bowl, then lift while turning level
     scoop_time: float = 1.6
     scoop_angle: float = np.deg2rad(20.0)  # tool angle at the end of the skimming turn
@@ -152,6 +160,11 @@ class ScoopSkill(PandaSkill):
         self._dip_pivot = np.zeros(3)
         self._dip_angle = self.config.dip_angle  # [rad] chosen for the tool in _carry_and_tip
         self._last_s = 0.0
+        # Where the fingers close (the piece of tool between them, through the grasp keypoint)
+        # and the working part's far end, in the tool frame, read off the mesh; set for the
+        # chosen closing direction by _plan_grasp_point.
+        self._grasp_local = np.asarray(env.tool.keypoints["grasp"], dtype=float)
+        self._tip_local = np.asarray(env.tool.keypoints["contact"], dtype=float)
 
     # ------------------------------------------------------------------ motion primitives
     def _command(self, q: np.ndarray) -> None:
@@ -322,9 +335,8 @@ class ScoopSkill(PandaSkill):
     def _grasp(self, metrics: dict[str, Any]) -> bool:
         env, cfg = self.env, self.config
         com_start = float(env.data.xipos[env._tool_body][2])
-        kps = env.tool_keypoints_world()
-        grasp = kps["grasp"]
         closing = self._closing_direction()
+        grasp = self._plan_grasp_point(closing, metrics)
         metrics["grasp_closing_angle"] = self._closing_angle(closing)  # [rad]
         rot = self._choose_grasp_rotation(grasp + [0.0, 0.0, cfg.grasp_offset], closing)
         env.set_gripper(1.0)
@@ -350,6 +362,26 @@ class ScoopSkill(PandaSkill):
         self._grasp_at_lift = self._tool_in_tcp
         return True
 
+    def _plan_grasp_point(self, closing: np.ndarray, metrics: dict[str, Any]) -> np.ndarray:
+        """World point (3,) [m] the fingers' centre closes on, for closing along ``closing``.
+
+        It is the middle of the piece of tool between the fingers in the vertical plane through
+        the ``grasp`` keypoint across the closing direction
+        (:func:`~toolanalogy_envs.skills.geometry.grasp_section`): a handle's centre line, or a
+        wall's middle just below its rim, wherever on it the keypoint was put. Also fixes the
+        working tip the dip is planned with.
+        """
+        tool = self.env.tool
+        tool_pos, tool_rot = self.env.tool_pose()
+        points = tool_surface_points(tool)
+        up = tool_rot.T @ np.array([0.0, 0.0, 1.0])
+        along = tool_rot.T @ np.cross(closing, [0.0, 0.0, 1.0])
+        section = grasp_section(points, tool.keypoints["grasp"], along, up=up)
+        self._grasp_local = section.centre
+        self._tip_local = working_tip(points, section.centre, tool.keypoints["contact"])
+        metrics["grasp_offset"] = section.offset  # [m] keypoint to the fingers' centre
+        return tool_pos + tool_rot @ section.centre
+
     def _closing_direction(self) -> np.ndarray:
         """World direction (3,) along which the fingers close: across the local axis of the
         tool's surface at the grasp keypoint (a handle's length, a rim's or wall's run).
@@ -358,7 +390,7 @@ class ScoopSkill(PandaSkill):
         working end; at a keypoint on a rim or a thin wall (a cup, a bowl, a shoe's heel) that
         direction runs along the wall, and the fingers slide along it or close on nothing.
         The local axis comes from the same surface analysis the pull skill uses
-        (:func:`~toolanalogy_envs.skills.pull.handle_axis`). Its neighbourhood can be smaller
+        (:func:`~toolanalogy_envs.skills.geometry.handle_axis`). Its neighbourhood can be smaller
         than a wide handle, whose principal axis then runs across the handle; so of the two
         candidates (across the local axis, across grasp->contact) the hand takes the one
         along which the piece of tool between the fingers is narrower. Where the local axis
@@ -469,11 +501,14 @@ class ScoopSkill(PandaSkill):
 
     # Tool poses -> TCP poses ------------------------------------------------------------
     def _tool_axes(self) -> tuple[np.ndarray, np.ndarray]:
-        """Tool-frame basis (3, 3) with e1 along grasp->contact, and the pivot point (3,)."""
-        tool = self.env.tool
-        grasp, contact = tool.keypoints["grasp"], tool.keypoints["contact"]
-        basis = _frame(contact - grasp, np.array([0.0, 0.0, 1.0]))
-        return basis, contact - self.config.pivot_from_tip * basis[:, 0]
+        """Tool-frame basis (3, 3) with e1 along grasp->tip, and the pivot point (3,).
+
+        The grasp is the handle's centre line through the ``grasp`` keypoint and the tip the
+        working part's far end (:func:`~toolanalogy_envs.skills.geometry.working_tip`).
+        """
+        grasp, tip = self._grasp_local, self._tip_local
+        basis = _frame(tip - grasp, np.array([0.0, 0.0, 1.0]))
+        return basis, tip - self.config.pivot_from_tip * basis[:, 0]
 
     def _heading(self) -> np.ndarray:
         """Horizontal unit vector (3,) of the sweep direction."""
@@ -591,6 +626,11 @@ class ScoopSkill(PandaSkill):
         return float(betas[good[0]])
 
     # The steps ------------------------------------------------------------------------------
+    def _clearance(self) -> float:
+        """Gap [m] kept from the bowl while dipping and scooping, for the chosen dip angle."""
+        cfg = self.config
+        return cfg.container_clearance if self._dip_angle > np.pi / 2 else cfg.floor_clearance
+
     def _entry(self) -> np.ndarray:
         return self.env.bowl_position - self.config.entry_offset * self._heading()
 
@@ -621,7 +661,7 @@ class ScoopSkill(PandaSkill):
         self._measure_grasp()
         beta = self._dip_angle
         pivot = self._carried_pivot(beta)
-        bottom = self._lowest_pivot_height(pivot[:2], beta, cfg.floor_clearance)
+        bottom = self._lowest_pivot_height(pivot[:2], beta, self._clearance())
         top = float(pivot[2])
         travel = max(top - bottom, 1e-3)
 
@@ -672,7 +712,7 @@ class ScoopSkill(PandaSkill):
             lift = _smooth((s - cfg.turn_fraction) / (1.0 - cfg.turn_fraction))
             beta = beta0 + turn * (cfg.scoop_angle - beta0) - lift * cfg.scoop_angle
             xy = p0[:2] + cfg.scoop_sweep * turn * heading[:2]
-            skim = self._lowest_pivot_height(xy, beta, cfg.floor_clearance)
+            skim = self._lowest_pivot_height(xy, beta, self._clearance())
             held = max(skim, p0[2])  # the dip depth, unless the bowl pushes the tool up
             z = max(skim, (1.0 - lift) * held + lift * final_z)
             return self._tcp_for(np.array([xy[0], xy[1], z]), beta)

@@ -32,8 +32,9 @@ class PullLayout:
         puck_friction: Sliding friction coefficient of the puck (the table's is 0.6; MuJoCo
             uses the larger of the two).
         puck_center: Centre (x, y) [m] of the puck's placement square.
-        tool_center: Centre (x, y) [m] of the tool origin's placement square (the origin is
-            the shaft's free end for stick-like tools).
+        grasp_center: Centre (x, y) [m] of the placement square of the tool's ``grasp``
+            keypoint (the tool is placed by its grasp keypoint, so a mesh's origin does not
+            matter; the source stick's origin, its shaft's free end, lands 5 cm short of it).
         tool_yaw: Tool yaw [rad] about z; 0 points the tool's x axis (its working end) along +x.
         placement_half_range: Half side [m] of both placement squares (10 cm squares).
     """
@@ -43,7 +44,7 @@ class PullLayout:
     puck_mass: float = 0.05
     puck_friction: float = 0.3
     puck_center: tuple[float, float] = (1.0, 0.0)
-    tool_center: tuple[float, float] = (0.40, -0.30)
+    grasp_center: tuple[float, float] = (0.45, -0.30)
     tool_yaw: float = 0.0
     placement_half_range: float = 0.05
 
@@ -92,9 +93,10 @@ class ToolPullEnv(PandaToolEnv):
     Menagerie force limits); the tool's weight is not.
 
     Tool frame convention: the tool rests on the table with its frame's z axis up; the env puts
-    its origin at a drawn (x, y), turns it by ``PullLayout.tool_yaw`` and lowers it until its
-    lowest point touches the table. For stick-like tools x runs from the grasp end to the
-    working end. Any mesh in this convention works without code changes.
+    its ``grasp`` keypoint at a drawn (x, y), turns it by ``PullLayout.tool_yaw`` and lowers it
+    until its lowest point touches the table, so where the mesh has its origin does not matter.
+    For stick-like tools x runs from the grasp end to the working end. Any mesh in this
+    convention works without code changes.
 
     ## Action Space
     ``Box(-1, 1, (7,), float32)``, one action per control step of 0.04 s (``frame_skip`` 20 x
@@ -144,10 +146,10 @@ class ToolPullEnv(PandaToolEnv):
 
     ## Randomizations
     From ``self.np_random`` only: the puck centre uniformly in a 10 cm x 10 cm square around
-    (1.00, 0.00) m, so 0.95-1.05 m from the robot; the tool origin uniformly in a 10 cm square
-    around (0.40, -0.30) m. The tool's yaw is fixed (0 rad), as in the paper's pulling setup.
-    The tool lies 0.2-0.4 m to the right of the puck's line, so it cannot touch the puck at
-    reset unless it is both longer than about 0.45 m and wider than about 0.2 m.
+    (1.00, 0.00) m, so 0.95-1.05 m from the robot; the tool's ``grasp`` keypoint uniformly in a
+    10 cm square around (0.45, -0.30) m. The tool's yaw is fixed (0 rad), as in the paper's
+    pulling setup. The tool lies 0.2-0.4 m to the right of the puck's line, so it cannot touch
+    the puck at reset unless it is both longer than about 0.45 m and wider than about 0.2 m.
 
     ## Success
     ``info["is_success"]`` is True when all of these hold, and never in an unstable episode:
@@ -159,6 +161,13 @@ class ToolPullEnv(PandaToolEnv):
     * the tool has been held at some point of the episode: for at least 0.2 s on end, both
       fingers touched it while it touched nothing on the table (a latched, contact-based
       test, so a puck knocked in by a tool that was never grasped does not count).
+
+    ## Stand-in rules
+    * The reach line stands in for what would follow: a puck inside it is one the robot could
+      pick up (5 cm inside its measured top-down reach), which is not simulated.
+
+    The rest is physics: whether the tool is held is read from the finger-tool and tool-table
+    contacts, and the puck moves only where the tool's collision geometry pushes it.
 
     ## Episode End
     Termination: the simulation became unstable (``info["unstable"]``) or the puck or the tool
@@ -226,12 +235,12 @@ class ToolPullEnv(PandaToolEnv):
         rng = self.np_random
         h = lay.placement_half_range
         puck_xy = np.asarray(lay.puck_center) + rng.uniform(-h, h, size=2)
-        tool_xy = np.asarray(lay.tool_center) + rng.uniform(-h, h, size=2)
+        grasp_xy = np.asarray(lay.grasp_center) + rng.uniform(-h, h, size=2)
         q = self.data.qpos
         q[self._puck_qadr:self._puck_qadr + 3] = (puck_xy[0], puck_xy[1], lay.puck_half_height)
         q[self._puck_qadr + 3:self._puck_qadr + 7] = (1.0, 0.0, 0.0, 0.0)
         self.data.qvel[self._puck_vadr:self._puck_vadr + 6] = 0.0
-        self.place_tool(tool_xy, lay.tool_yaw, 0.0)
+        self.place_tool(grasp_xy, lay.tool_yaw, 0.0, anchor=self.tool.keypoints["grasp"])
         self._puck_start = np.array([puck_xy[0], puck_xy[1], lay.puck_half_height])
         self._held_ever = False
         self._held_since = np.inf
@@ -327,6 +336,34 @@ class ToolPullEnv(PandaToolEnv):
             "pull": w.pull * float(evaluation["puck_pulled"]),
             "success": w.success if evaluation["is_success"] else 0.0,
         }
+
+    def _explain(self, metrics: dict[str, Any], success: bool) -> str:
+        radius = metrics.get("puck_radius", float("nan"))
+        where = f"puck ended {radius:.2f} m from the axis"
+        if success:
+            return f"{where}, inside the {self.reach_radius:.2f} m reach line"
+        if metrics.get("failed"):
+            return "the puck or the tool fell off the table"
+        if not metrics.get("tool_held_ever", False):
+            width = metrics.get("grasp_width")
+            if width is not None and width >= 0.079:
+                return "the fingers never closed on the tool (too thick for the 8 cm gripper?)"
+            if metrics.get("lift_clearance", 1.0) < 0.01:
+                return "the tool was never carried: it stayed on the table in the fingers"
+            return "the gripper never carried the tool on its own for 0.2 s"
+        moved = metrics.get("puck_displacement", 0.0)
+        if moved < MIN_PUCK_DISPLACEMENT:
+            if metrics.get("catch_found") is False:
+                return (f"no part of the tool can catch the puck: it moved {moved * 100:.0f} cm "
+                        "(nothing at puck height faces the robot)")
+            beyond = metrics.get("face_beyond_puck")
+            if beyond is not None and beyond < self.layout.puck_radius:
+                short = self.layout.puck_radius - beyond
+                return (f"the tool never got behind the puck: its catching face stayed "
+                        f"{short * 100:.0f} cm short of the puck's far side (out of reach)")
+            return f"the tool never pulled the puck: it moved {moved * 100:.0f} cm"
+        outside = radius - self.reach_radius
+        return f"{where}, {outside * 100:.0f} cm outside the reach line"
 
     # ------------------------------------------------------------------ skill
     def make_skill(self):

@@ -143,7 +143,9 @@ class ToolReachEnv(SpotToolEnv):
     horizontal (an upright bottle is grasped from the side).
 
     Tool frame convention: the platform rests on the floor with its frame's z axis up; x is the
-    push direction (towards the shelf). Any mesh in this convention works without code changes.
+    push direction (towards the shelf). The env places it by its footprint (centred on the
+    walking line, its far side ``tool_gap`` in front of the obstacles), so where the mesh has
+    its origin does not matter. Any mesh in this convention works without code changes.
 
     ## Action Space
     ``Box(-1, 1, (7,), float32)``, one action per control step of 0.04 s (``frame_skip`` 20 x
@@ -213,6 +215,23 @@ class ToolReachEnv(SpotToolEnv):
       about 19 deg; a step above about 42 cm pitches it beyond 45 deg);
     * Spot is on the platform: both front feet touch it and neither touches the floor;
     * the bottle still stands on the board (its centre above the board's top).
+
+    ## Stand-in rules
+    Spot's walking and its grasp are not simulated; these rules stand in for them, and each
+    can decide an outcome:
+
+    * Spot is spawned on the stance its stepping controller plans, as in the paper (which had
+      no walking controller either), instead of walking there; from the spawn on, only physics
+      acts (its joint servos, contacts, balance).
+    * The stepping controller climbs steps of at most 0.30 m (``spot.MAX_STEP_HEIGHT``, the
+      limit of Spot's stair controller in Boston Dynamics' specification): before a higher
+      surface it stops with its front feet on the floor. Simulating whether Spot could climb
+      it would need a locomotion controller.
+    * Success is the gripper's grasp site within 5 cm of the bottle's centre, with the jaws
+      around it, not a grasp: Menagerie's finger servo (kp 500 N m/rad, 1000 N m) closed on the
+      bottle would squeeze it with kilonewtons and throw it off the shelf.
+    * The platform is slid into place by a scripted, force-limited paddle (250 N, like a
+      person's shove) instead of by Spot.
 
     ## Episode End
     Termination: the simulation became unstable (``info["unstable"]``) or Spot fell (body
@@ -333,7 +352,9 @@ class ToolReachEnv(SpotToolEnv):
         rot = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
         xs = self._tool_points[:, :2] @ rot.T
         front = lay.shelf_x - lay.obstacle_depth - lay.tool_gap
-        origin = np.array([front - xs[:, 0].max() + dx, dy])
+        # Centred on the walking line by its footprint, wherever the mesh has its origin.
+        middle = 0.5 * (xs[:, 1].max() + xs[:, 1].min())
+        origin = np.array([front - xs[:, 0].max() + dx, dy - middle])
         self.place_tool(origin, yaw, 0.0)
         mujoco.mj_forward(self.model, self.data)
         behind = origin[0] + xs[:, 0].min() - 0.05
@@ -467,6 +488,29 @@ class ToolReachEnv(SpotToolEnv):
             "on_platform": w.on_platform * float(evaluation["front_feet_on_platform"]),
             "success": w.success if evaluation["is_success"] else 0.0,
         }
+
+    def _explain(self, metrics: dict[str, Any], success: bool) -> str:
+        lay = self.layout
+        distance = metrics.get("grasp_distance", float("nan"))
+        if success:
+            return (f"the gripper reached within {distance * 100:.0f} cm of the bottle from the "
+                    "platform")
+        if metrics.get("failed"):
+            return f"Spot fell (body tilted {np.degrees(metrics.get('body_tilt', 0.0)):.0f} deg)"
+        gap = metrics.get("platform_front_gap", 0.0)
+        if gap > 0.2:
+            return (f"the platform stuck {gap * 100:.0f} cm in front of the shelf (too wide for "
+                    "the gap?)")
+        if metrics.get("front_feet_on_platform", 0) < 2:
+            feet = metrics.get("front_feet_on_platform", 0)
+            return f"{feet} of Spot's front feet stood on the platform"
+        if not metrics.get("upright", True):
+            return f"Spot tilted {np.degrees(metrics.get('body_tilt', 0.0)):.0f} deg, beyond 45"
+        if not metrics.get("target_on_shelf", True):
+            return "the bottle was knocked off the shelf"
+        return (f"the gripper stopped {distance * 100:.0f} cm from the bottle "
+                f"(success needs {lay.success_distance * 100:.0f} cm; the platform lifts the "
+                f"front feet {metrics.get('front_feet_height', 0.0) * 100:.0f} cm)")
 
     # ------------------------------------------------------------------ skill
     def make_skill(self):

@@ -40,7 +40,9 @@ class ScoopLayout:
     candy_mass: float = 0.002  # [kg] 2 g (sugar glass, ~1.4 g/cm^3)
     candy_friction: float = 0.6  # sliding friction coefficient of a candy
     candy_rolling_damping: float = 5e-7  # [N m s/rad] on each candy's rotational DOFs
-    tool_xy: tuple[float, float] = (0.42, -0.22)  # [m] nominal tool-frame origin
+    grasp_xy: tuple[float, float] = (0.483, -0.22)  # [m] nominal place of the tool's grasp
+    # keypoint (the tool is placed by it, whatever its mesh's origin; the source spoon's
+    # origin, its handle's end, lands 6.3 cm short of it)
     tool_yaw: float = 0.0  # [rad] nominal tool yaw: the head points away from the robot
     tool_yaw_range: float = 0.2  # [rad] full width of the uniform yaw noise
     placement_range: float = 0.05  # [m] full width of the uniform x and y placement noise
@@ -247,7 +249,9 @@ class ToolScoopEnv(PandaToolEnv):
 
     ## Randomizations
     From ``np_random`` at reset: the bowl and the tool each move uniformly over a 5 cm square
-    around their nominal positions; the tool's yaw varies uniformly over 0.2 rad.
+    around their nominal positions; the tool's yaw varies uniformly over 0.2 rad. The tool is
+    placed by its ``grasp`` keypoint (nominally at ``ScoopLayout.grasp_xy``), so where its mesh
+    has its origin does not matter.
 
     ## Success
     ``info["is_success"]`` holds when at least one candy meets all of:
@@ -259,6 +263,13 @@ class ToolScoopEnv(PandaToolEnv):
 
     A candy thrown out of the bowl lies on the table, below the rim, and cannot count. Never
     true in an unstable episode.
+
+    ## Stand-in rules
+    * A candy held 2 cm above the rim on the tool stands in for carrying it out of the bowl;
+      the carry itself is not simulated.
+
+    Whether a candy rests on the tool, touches the robot or moves with the tool is read from
+    the contacts and velocities of the physics.
 
     ## Episode End
     Truncation only, by ``max_episode_steps`` (250 control steps, 10 s). Termination when the
@@ -288,7 +299,11 @@ class ToolScoopEnv(PandaToolEnv):
         # leave the tool there at its nominal rest pose, clear of the bowl, so that no tool
         # (however long) overlaps the pile and keeps it awake.
         lay = self.layout
-        spec.body(TOOL_BODY).pos = [lay.tool_xy[0], lay.tool_xy[1], self.tool.rest_height()]
+        grasp = self.tool.keypoints["grasp"]
+        c, s = np.cos(lay.tool_yaw), np.sin(lay.tool_yaw)
+        spec.body(TOOL_BODY).pos = [lay.grasp_xy[0] - (c * grasp[0] - s * grasp[1]),
+                                    lay.grasp_xy[1] - (s * grasp[0] + c * grasp[1]),
+                                    self.tool.rest_height()]
         half = 0.5 * lay.tool_yaw
         spec.body(TOOL_BODY).quat = [float(np.cos(half)), 0.0, 0.0, float(np.sin(half))]
         return spec
@@ -339,7 +354,7 @@ class ToolScoopEnv(PandaToolEnv):
         rng = self.np_random
         half = lay.placement_range / 2
         bowl = self._bowl_nominal + np.array([*rng.uniform(-half, half, size=2), 0.0])
-        tool_xy = np.asarray(lay.tool_xy) + rng.uniform(-half, half, size=2)
+        grasp_xy = np.asarray(lay.grasp_xy) + rng.uniform(-half, half, size=2)
         yaw = lay.tool_yaw + rng.uniform(-lay.tool_yaw_range / 2, lay.tool_yaw_range / 2)
         # The bowl is static, so it moves through the model; the candies' default pose
         # (qpos0) moves with it, and a second mj_resetData puts them to sleep there, exactly
@@ -353,7 +368,7 @@ class ToolScoopEnv(PandaToolEnv):
         self._bowl_pos = bowl
         self._episode += 1
         self._eval_cache = None
-        self.place_tool(tool_xy, float(yaw), 0.0)
+        self.place_tool(grasp_xy, float(yaw), 0.0, anchor=self.tool.keypoints["grasp"])
 
     # ------------------------------------------------------------------ queries
     @property
@@ -483,6 +498,30 @@ class ToolScoopEnv(PandaToolEnv):
             "spilled": -w.spilled * float(evaluation["candies_spilled"]),
             "success": w.success * float(bool(evaluation["is_success"]) and not self._unstable),
         }
+
+    def _explain(self, metrics: dict[str, Any], success: bool) -> str:
+        scooped = int(metrics.get("candies_scooped", 0))
+        if success:
+            return f"{scooped} candies lifted on the tool, 2 cm or more above the rim"
+        if metrics.get("grasped") is False:
+            width = metrics.get("grip_width_closed", 0.0)
+            if width >= 0.079:
+                return "the fingers never closed on the tool (too wide for the 8 cm gripper?)"
+            return "the fingers closed but did not hold the tool"
+        lost = metrics.get("grasp_lost_in", "")
+        if lost:
+            saturated = metrics.get("wrist_saturated_time", 0.0)
+            why = (f", the wrist at its 12 N m limit for {saturated:.1f} s"
+                   if saturated > 0.05 else "")
+            return f"the tool slipped out of the grasp during the {lost}{why}"
+        most = int(metrics.get("max_candies_on_tool", 0))
+        above = int(metrics.get("candies_above_rim", 0))
+        if most == 0:
+            if not metrics.get("touched_candy", False):
+                return "the tool never reached the candies"
+            return "the tool touched the pile but carried no candy"
+        return (f"up to {most} candies were on the tool during the scoop, none stayed on it "
+                f"above the rim ({above} above the rim in all)")
 
     def make_skill(self):
         """The paper's scoop controller (:class:`~toolanalogy_envs.skills.scoop.ScoopSkill`)."""
