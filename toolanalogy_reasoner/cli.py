@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import pathlib
 import sys
 from collections.abc import Sequence
 
@@ -29,8 +30,14 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
     tool = args.tool
     rows = []
     seeds = range(args.first_seed, args.first_seed + args.seeds)
+    video_dir = pathlib.Path(args.video) if args.video else None
     for seed in seeds:
-        result = te.rollout(env_id, tool, seed=seed, mass=args.mass)
+        video = None
+        if video_dir is not None:
+            stem = pathlib.Path(str(tool or "source")).stem or "tool"
+            video = video_dir / f"{args.task}_{stem}_seed{seed}{args.video_format}"
+        result = te.rollout(env_id, tool, seed=seed, mass=args.mass, video=video,
+                            camera=args.camera)
         rows.append(result.to_dict())
         if not args.json:
             verdict = (
@@ -41,7 +48,13 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
                 for k, v in sorted(result.metrics.items())
                 if isinstance(v, int | float | bool) and not isinstance(v, str)
             )
-            print(f"seed {seed:3d}: {verdict:8s} ({result.wall_time:.2f} s) {extra}", flush=True)
+            print(f"seed {seed:3d}: {verdict:8s} ({result.wall_time:.2f} s) {result.reason}",
+                  flush=True)
+            if args.verbose:
+                print(f"          {extra}", flush=True)
+            if result.video:
+                print(f"          video: {result.video} (contact sheet: "
+                      f"{pathlib.Path(result.video).with_suffix('.png')})", flush=True)
     rate = sum(r["success"] for r in rows) / max(len(rows), 1)
     if args.json:
         json.dump(
@@ -61,6 +74,25 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
             f"{rate:.0%} ({sum(r['success'] for r in rows)}/{len(rows)} seeds)"
         )
     return 0
+
+
+def _positive_int(text: str) -> int:
+    """argparse type: an int >= 1, refused with a message that says so."""
+    value = _non_negative_int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
+def _non_negative_int(text: str) -> int:
+    """argparse type: an int >= 0."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must not be negative, got {value}")
+    return value
 
 
 def _fmt(value: object) -> str:
@@ -237,10 +269,21 @@ def build_parser() -> argparse.ArgumentParser:
         help="tool name (see `toolanalogy tools`) or tool JSON / mesh path; "
         "default: the task's source tool",
     )
-    p.add_argument("--seeds", type=int, default=10, help="number of seeds (default 10)")
-    p.add_argument("--first-seed", type=int, default=0, help="first seed (default 0)")
+    p.add_argument("--seeds", type=_positive_int, default=10,
+                   help="number of seeds, at least 1 (default 10)")
+    p.add_argument("--first-seed", type=_non_negative_int, default=0,
+                   help="first seed (default 0)")
     p.add_argument("--mass", type=float, default=None, help="override the tool mass [kg]")
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
+    p.add_argument("--verbose", action="store_true",
+                   help="also print every numeric metric of each rollout")
+    p.add_argument("--video", metavar="DIR", default=None,
+                   help="write a video of each seed's rollout to DIR "
+                        "(<task>_<tool>_seed<N>.gif) and a contact sheet PNG beside it")
+    p.add_argument("--video-format", choices=(".gif", ".mp4"), default=".gif",
+                   help="video format (default .gif; .mp4 needs the 'video' extra)")
+    p.add_argument("--camera", default=None,
+                   help="camera to record (default: the task's overview camera)")
     p.set_defaults(func=_cmd_rollout)
 
     p = sub.add_parser(
