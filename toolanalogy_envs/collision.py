@@ -2,8 +2,10 @@
 
 MuJoCo collides convex shapes only, so a concave mesh (a hook, a crate, a scan) is split into
 convex hulls with CoACD. A mesh with more than ``max_faces`` faces (a dense scan) is first
-simplified to that many with quadric decimation (fast-simplification); only this collision
-input is simplified, the tool keeps its full mesh. Decomposition takes about a second; its
+simplified to that many with quadric decimation (fast-simplification), and an open mesh's holes
+are patched (:func:`toolanalogy_envs.mesh_repair.close_holes`) so CoACD decomposes the solid as
+it is instead of remeshing it on a coarse grid; only this collision input is changed, the tool
+keeps its full mesh. Decomposition takes about a second; its
 result depends only on the mesh, the settings and the two libraries' versions, so it is stored
 under the SHA-256 of all of them and reused by every later build.
 
@@ -26,6 +28,7 @@ import numpy as np
 import trimesh
 
 from toolanalogy_envs.errors import ToolError
+from toolanalogy_envs.mesh_repair import close_holes
 
 __all__ = [
     "DecompositionSettings",
@@ -36,7 +39,7 @@ __all__ = [
     "mesh_digest",
 ]
 
-_CACHE_FORMAT = "hulls-v2"  # bump when what is stored, or how it is computed, changes
+_CACHE_FORMAT = "hulls-v3"  # bump when what is stored, or how it is computed, changes
 
 
 @dataclasses.dataclass(frozen=True)
@@ -160,7 +163,8 @@ def convex_hulls(
     """Convex hulls covering a mesh, from the cache or from CoACD.
 
     Args:
-        mesh: The mesh [m]; it need not be watertight (CoACD's manifold preprocessing repairs it).
+        mesh: The mesh [m]; it need not be watertight (its holes are patched, and if that
+            fails CoACD's manifold preprocessing remeshes it).
             The cache key is taken from it in full; only on a miss is it decimated to
             ``settings.max_faces`` faces and decomposed.
         settings: Decomposition settings.
@@ -178,6 +182,9 @@ def convex_hulls(
         except (OSError, ValueError, KeyError):
             path.unlink(missing_ok=True)  # a corrupt entry is rebuilt below
     source = collision_input(mesh, settings.max_faces)
+    if not source.is_watertight:
+        # A scan's holes patched, it is decomposed as the solid it is; else CoACD remeshes it.
+        source = close_holes(source) or source
     if _is_convex(source, settings.convex_tolerance):
         hulls = [_decimate(mesh.vertices, settings.max_hull_vertices)]
     else:
