@@ -21,12 +21,26 @@ Each env is registered by `toolanalogy_envs.registration` and built with
 """
 
 
+RULES_HEADER = """## Rules that stand in for physics
+
+Every outcome above comes from the physics except where one of these rules decides it. Each
+env's docstring states its own under "Stand-in rules"; this list is collected from them.
+
+"""
+
+
+def _section(doc: str, title: str) -> str:
+    """The text of the docstring section ``## title`` (up to the next section)."""
+    _, found, rest = doc.partition(f"\n## {title}\n")
+    return rest.split("\n## ", 1)[0].strip() if found else ""
+
+
 def render() -> str:
     import gymnasium as gym
 
     import toolanalogy_envs as te
 
-    parts = [HEADER]
+    parts, rules = [HEADER], [RULES_HEADER]
     for env_id in te.ALL_ENV_IDS:
         module, name = gym.spec(env_id).entry_point.split(":")
         cls = getattr(importlib.import_module(module), name)
@@ -35,7 +49,8 @@ def render() -> str:
         parts.append(f"## {env_id}\n\n*{title.strip()}* (`{module}.{name}`, "
                      f"max_episode_steps={gym.spec(env_id).max_episode_steps})\n\n")
         parts.append(body.replace("\n## ", "\n### ").strip() + "\n\n")
-    return "".join(parts).rstrip() + "\n"
+        rules.append(f"### {env_id}\n\n{_section(doc, 'Stand-in rules')}\n\n")
+    return ("".join(parts) + "".join(rules)).rstrip() + "\n"
 
 
 def main() -> int:

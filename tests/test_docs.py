@@ -40,3 +40,25 @@ def test_cli_help_explains_every_subcommand():
     help_text = parser.format_help()
     for command in ("rollout", "tools"):
         assert command in help_text
+
+
+def test_every_env_states_the_rules_that_stand_in_for_physics():
+    import inspect
+
+    import gymnasium as gym
+
+    import toolanalogy_envs as te
+
+    envs_md = (ROOT / "docs" / "envs.md").read_text()
+    assert "## Rules that stand in for physics" in envs_md
+    for env_id in te.ALL_ENV_IDS:
+        doc = inspect.getdoc(_entry(gym.spec(env_id).entry_point))
+        assert "\n## Stand-in rules\n" in doc, env_id
+        assert f"### {env_id}" in envs_md.split("## Rules that stand in for physics")[1]
+
+
+def _entry(entry_point: str):
+    import importlib
+
+    module, name = entry_point.split(":")
+    return getattr(importlib.import_module(module), name)
