@@ -25,7 +25,7 @@ import mujoco
 import numpy as np
 
 import toolanalogy_envs as envs
-from toolanalogy_envs.rollout import env_id_for
+from toolanalogy_envs.registration import task_spec
 from toolanalogy_reasoner.sweeps import (
     Executor,
     LocalProcessExecutor,
@@ -104,7 +104,8 @@ def main(argv: list[str] | None = None) -> int:
 
     rollout_fn: Callable[..., Any]
     if args.rollout == "real":
-        task = env_id_for(args.task)  # raises, listing the tasks, on an unknown one
+        spec = task_spec(args.task)  # raises, listing the tasks, on an unknown one
+        task = spec.env_id
         if task not in envs.ALL_ENV_IDS:
             print(
                 f"{task} is not registered yet (registered: {list(envs.ALL_ENV_IDS)}); "
@@ -112,9 +113,8 @@ def main(argv: list[str] | None = None) -> int:
                 file=sys.stderr,
             )
             return 2
-        task_name = next(name for name, env_id in envs.TASK_ENV_IDS.items() if env_id == task)
         rollout_fn = envs.rollout
-        tool = envs.make_tool(args.tool or envs.tool_names(task=task_name, role="source")[0])
+        tool = envs.make_tool(args.tool or spec.source_tool)
     else:
         rollout_fn, task = box_rollout, "box-push"
         tool = envs.make_tool(args.tool) if args.tool else _box_tool()

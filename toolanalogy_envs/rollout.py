@@ -12,12 +12,13 @@ from typing import Any
 
 import gymnasium as gym
 
-from toolanalogy_envs.errors import UnknownNameError
+from toolanalogy_envs.registration import TASKS, task_spec
 from toolanalogy_envs.tool import Tool
 
 __all__ = ["RolloutResult", "rollout", "env_id_for"]
 
-TASK_ENV_IDS = {"pull": "ToolPull-v0", "scoop": "ToolScoop-v0", "reach": "ToolReach-v0"}
+#: ``{task name: env id}``, a view of the task table (:data:`~toolanalogy_envs.registration.TASKS`).
+TASK_ENV_IDS = {spec.name: spec.env_id for spec in TASKS}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -49,12 +50,8 @@ class RolloutResult:
 
 
 def env_id_for(task_or_id: str) -> str:
-    """Map a task name (``pull``) or an env id (``ToolPull-v0``) to the env id."""
-    if task_or_id in TASK_ENV_IDS:
-        return TASK_ENV_IDS[task_or_id]
-    if task_or_id in TASK_ENV_IDS.values():
-        return task_or_id
-    raise UnknownNameError("task", task_or_id, [*TASK_ENV_IDS, *TASK_ENV_IDS.values()])
+    """The env id of a task name (``pull``) or env id (``ToolPull-v0``); see :func:`task_spec`."""
+    return task_spec(task_or_id).env_id
 
 
 _ENV_CACHE: dict[tuple[str, str], gym.Env] = {}
@@ -89,13 +86,9 @@ def rollout(
     """
     from toolanalogy_envs.base import resolve_tool
 
-    env_id = env_id_for(env_id)
-    default = gym.spec(env_id).kwargs.get("default_tool")
-    if default is None:
-        cls = gym.spec(env_id).entry_point
-        default = _entry_point_class(cls).source_tool
-    resolved = resolve_tool(tool, default, mass)
-    env = _env_for(env_id, resolved)
+    spec = task_spec(env_id)
+    resolved = resolve_tool(tool, spec.source_tool, mass)
+    env = _env_for(spec.env_id, resolved)
     t0 = time.perf_counter()
     env.reset(seed=seed)
     sim_start = env.data.time
@@ -113,15 +106,6 @@ def rollout(
         sim_time=env.data.time - sim_start,
         metrics=_jsonable(metrics),
     )
-
-
-def _entry_point_class(entry_point):
-    if isinstance(entry_point, str):
-        import importlib
-
-        module, name = entry_point.split(":")
-        return getattr(importlib.import_module(module), name)
-    return entry_point
 
 
 def _jsonable(value):

@@ -100,9 +100,10 @@ import numpy as np
 
 from toolanalogy_reasoner import ground_truth as _ground_truth
 from toolanalogy_reasoner import pipeline as _pipeline
-from toolanalogy_reasoner.errors import ReasonerError
+from toolanalogy_reasoner.errors import BenchError, ReasonerError
 from toolanalogy_reasoner.ranking import rank_candidates
 from toolanalogy_reasoner.sweeps import executor_for
+from toolanalogy_reasoner.tasks import TASK_NAMES, lookup_task
 
 __all__ = [
     "METHOD_COLUMNS",
@@ -118,7 +119,7 @@ __all__ = [
     "write_report",
 ]
 
-TASKS = ("pull", "scoop", "reach")
+TASKS = TASK_NAMES
 
 #: Table columns in the paper's order: (baseline name, our column title, the paper's title).
 METHOD_COLUMNS: tuple[tuple[str, str, str], ...] = (
@@ -147,10 +148,6 @@ PAPER_TABLE: dict[str, dict[str, tuple[float, float | None] | None]] = {
 BASELINES = ("vlm_rgb", "vlm_tobj", "dino", "magic", "cotdet", "gt_object")
 STATUS_OK, STATUS_NOT_RUN = "ok", "not run"
 _BOOTSTRAP = 500  # resamples of the seeds for the sensitivity error bars
-
-
-class BenchError(ReasonerError, ValueError):
-    """The benchmark was called wrongly (unknown task or method, bad counts)."""
 
 
 def _default_of(func: Callable[..., Any], name: str) -> Any:
@@ -237,14 +234,7 @@ class BenchConfig:
     quick: bool = False
 
     def __post_init__(self) -> None:
-        from toolanalogy_reasoner.ground_truth import task_name
-
-        tasks = []
-        for t in self.tasks:
-            try:
-                tasks.append(task_name(t))
-            except Exception as exc:  # UnknownNameError lists the valid names
-                raise BenchError(f"unknown task {t!r}; valid: {', '.join(TASKS)}") from exc
+        tasks = [lookup_task(t).name for t in self.tasks]
         if not tasks:
             raise BenchError("no tasks given; pass e.g. --tasks pull,scoop,reach")
         object.__setattr__(self, "tasks", tuple(dict.fromkeys(tasks)))
@@ -261,11 +251,7 @@ class BenchConfig:
                 raise BenchError(f"{name} must be an integer >= {low}, got {value!r}")
         per_task = {}
         for t, value in dict(self.generated_by_task).items():
-            try:
-                key = task_name(t)
-            except Exception as exc:  # UnknownNameError lists the valid names
-                raise BenchError(f"generated_by_task: unknown task {t!r}; valid: "
-                                 f"{', '.join(TASKS)}") from exc
+            key = lookup_task(t).name
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
                 raise BenchError(f"generated_by_task[{t!r}] must be an integer >= 0, got "
                                  f"{value!r}")
@@ -482,7 +468,6 @@ def _outcome_rows(env_id: str, tools: Sequence[Any], seeds: Sequence[int], store
 def _sensitivity(task: str, trained: Any, config: BenchConfig, store: Any,
                  executor: Any) -> list[dict[str, Any]]:
     """Per feature: the discovery effect and its spread over bootstrap resamples of the seeds."""
-    from toolanalogy_envs.rollout import env_id_for
     from toolanalogy_reasoner.sweeps import task_code_version
 
     model = trained.model
@@ -494,7 +479,7 @@ def _sensitivity(task: str, trained: Any, config: BenchConfig, store: Any,
     # edited since would otherwise make every one of them run again).
     code_version = (model.meta.get("rollouts") or {}).get("code_version") or \
         task_code_version(task)
-    rows = _outcome_rows(env_id_for(task), tools, seeds, store, executor, code_version)
+    rows = _outcome_rows(lookup_task(task).env_id, tools, seeds, store, executor, code_version)
 
     def outcomes(tool: Any) -> np.ndarray:
         got = rows.get(tool.content_hash, {})
@@ -863,7 +848,6 @@ def _ablation(task: str, trained: Any, config: BenchConfig, out: pathlib.Path, s
     paper's bars): the gap between the two curves on the same objects is what perception and
     the Chamfer fit cost.
     """
-    from toolanalogy_envs.rollout import env_id_for
     from toolanalogy_reasoner.ground_truth import SUITABLE_THRESHOLD
     from toolanalogy_reasoner.sweeps import grid, run_sweep, task_code_version
 
@@ -882,7 +866,7 @@ def _ablation(task: str, trained: Any, config: BenchConfig, out: pathlib.Path, s
         f"refused{', replayed from the cache' if from_cache else ''}), simulating "
         f"{len(seeds)} seeds each; Ours observes the first {n_observed}")
     t0 = time.perf_counter()
-    result = run_sweep(grid([env_id_for(task)], tools, seeds=seeds), store, executor,
+    result = run_sweep(grid([lookup_task(task).env_id], tools, seeds=seeds), store, executor,
                        code_version=task_code_version(task), progress=progress)
     rows: dict[str, dict[int, bool]] = {}
     for row in result.rows:
@@ -994,7 +978,6 @@ def run_benchmark(config: BenchConfig, out: str | os.PathLike[str], *, progress:
         library_objects,
         save_ground_truth,
     )
-    from toolanalogy_reasoner.suggest.base import TASK_SOURCE_TOOLS
 
     say = log or (lambda _line: None)
     started = time.perf_counter()
@@ -1023,7 +1006,7 @@ def run_benchmark(config: BenchConfig, out: str | os.PathLike[str], *, progress:
             suitable = gt.names("suitable")
             say(f"[{task}] {gt.balance_message()}")
             candidates = [make_tool(n) for n in gt.objects]
-            source = make_tool(TASK_SOURCE_TOOLS[task][1])
+            source = make_tool(lookup_task(task).source_tool)
             rows: dict[str, Any] = {}
             info: dict[str, Any] = {"n": len(suitable), "suitable": suitable,
                                     "candidates": [c.name for c in candidates],

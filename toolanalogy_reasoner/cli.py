@@ -23,9 +23,9 @@ __all__ = ["main"]
 
 def _cmd_rollout(args: argparse.Namespace) -> int:
     import toolanalogy_envs as te
-    from toolanalogy_envs.rollout import env_id_for
+    from toolanalogy_reasoner.tasks import lookup_task
 
-    env_id = env_id_for(args.task)
+    env_id = lookup_task(args.task).env_id
     tool = args.tool
     rows = []
     seeds = range(args.first_seed, args.first_seed + args.seeds)

@@ -31,7 +31,10 @@ import pathlib
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 
+from toolanalogy_envs.objects import make_tool, tool_names
 from toolanalogy_reasoner.errors import SweepError
+from toolanalogy_reasoner.sweeps import grid, run_sweep
+from toolanalogy_reasoner.tasks import lookup_task
 
 __all__ = [
     "DEFAULT_STORE",
@@ -43,7 +46,6 @@ __all__ = [
     "label_for",
     "library_objects",
     "save_ground_truth",
-    "task_name",
 ]
 
 SUITABLE_THRESHOLD = 0.5  # success rate at or above which an object is "suitable"
@@ -66,23 +68,13 @@ def label_for(success_rate: float, threshold: float = SUITABLE_THRESHOLD) -> str
     return "suitable" if success_rate >= threshold else "unsuitable"
 
 
-def task_name(task: str) -> str:
-    """The task name (``"pull"``) of a task name or env id (``"ToolPull-v0"``).
+def library_objects(task: str) -> list[str]:
+    """Names of the library objects registered for a task (a name or env id), sorted.
 
     Raises:
-        UnknownNameError: If it is neither (the message lists the valid ones).
+        UnknownTaskError: An unknown task (lists the valid names).
     """
-    from toolanalogy_envs.rollout import TASK_ENV_IDS, env_id_for
-
-    env_id = env_id_for(task)
-    return next(name for name, eid in TASK_ENV_IDS.items() if eid == env_id)
-
-
-def library_objects(task: str) -> list[str]:
-    """Names of the library objects registered for a task, sorted."""
-    from toolanalogy_envs.objects import tool_names
-
-    return tool_names(task=task_name(task), role="library")
+    return tool_names(task=lookup_task(task).name, role="library")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -288,12 +280,8 @@ def ground_truth(
         SweepError: On bad seeds, or objects that are not library objects of the task.
         JobFailedError: If rollouts raised (finished ones stay stored; rerun to retry).
     """
-    from toolanalogy_envs.objects import make_tool
-    from toolanalogy_envs.rollout import env_id_for
-    from toolanalogy_reasoner.sweeps import grid, run_sweep
-
-    name = task_name(task)
-    env_id = env_id_for(name)
+    spec = lookup_task(task)
+    name, env_id = spec.name, spec.env_id
     library = library_objects(name)
     if objects is None:
         objects = library

@@ -49,10 +49,11 @@ from typing import Any
 
 import numpy as np
 
-from toolanalogy_reasoner.errors import ReasonerError
+from toolanalogy_reasoner.errors import PipelineError, ReasonerError
 from toolanalogy_reasoner.ranking import rank_candidates
 from toolanalogy_reasoner.sweeps import executor_for
 from toolanalogy_reasoner.sweeps.code_version import task_code_version
+from toolanalogy_reasoner.tasks import lookup_task
 from toolanalogy_reasoner.transfer import place_keypoints
 
 __all__ = [
@@ -82,10 +83,6 @@ DEFAULT_JOINT_CAP = 48  # most joint-grid settings simulated
 HOLLOW_FRACTION = 0.10  # share of observed points inside the fitted solid that marks "hollow"
 _HOLLOW_DEPTH = 0.01  # [m] how far inside the fitted solid a point must lie to count
 _JOINT_OVERSAMPLE = 4  # joint-grid design rows drawn per setting kept (infeasible ones skipped)
-
-
-class PipelineError(ReasonerError, ValueError):
-    """The pipeline was called wrongly: bad task, model file, options or candidates."""
 
 
 # ============================================================================= model files
@@ -118,24 +115,15 @@ def load_model(model: Any, *, task: str | None = None) -> Any:
 
 
 def _task_name(task: str) -> str:
-    from toolanalogy_reasoner.suggest.base import resolve_task
-
-    try:
-        return resolve_task(task)
-    except ReasonerError as exc:
-        raise PipelineError(str(exc)) from None
+    return lookup_task(task).name
 
 
 def _env_id(task: str) -> str:
-    from toolanalogy_reasoner.suggest.base import TASK_SOURCE_TOOLS
-
-    return TASK_SOURCE_TOOLS[_task_name(task)][0]
+    return lookup_task(task).env_id
 
 
 def _source_name(task: str) -> str:
-    from toolanalogy_reasoner.suggest.base import TASK_SOURCE_TOOLS
-
-    return TASK_SOURCE_TOOLS[_task_name(task)][1]
+    return lookup_task(task).source_tool
 
 
 DEFAULT_METHOD = "sequential"

@@ -35,7 +35,7 @@ from toolanalogy_reasoner.baselines.base import (
     BaselineError,
     BaselineUnavailable,
     Ranking,
-    canonical_task,
+    baseline_task,
     resolve_candidates,
 )
 from toolanalogy_reasoner.baselines.cotdet import CoTDetBaseline
@@ -70,7 +70,7 @@ __all__ = [
     "TopView",
     "VLMRankBaseline",
     "WeightsNotFoundError",
-    "canonical_task",
+    "baseline_task",
     "load_dino",
     "make_baseline",
     "resolve_candidates",

@@ -29,7 +29,9 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from toolanalogy_reasoner.errors import ReasonerError
+from toolanalogy_envs import make_tool
+from toolanalogy_reasoner.errors import BaselineError, ReasonerError
+from toolanalogy_reasoner.tasks import TaskSpec, lookup_task
 
 __all__ = [
     "STATUS_NOT_RUN",
@@ -38,7 +40,7 @@ __all__ = [
     "BaselineError",
     "BaselineUnavailable",
     "Ranking",
-    "canonical_task",
+    "baseline_task",
     "jsonable",
     "resolve_candidates",
 ]
@@ -46,11 +48,6 @@ __all__ = [
 STATUS_OK = "ok"
 STATUS_NOT_RUN = "not run"
 _TASKS = ("pull", "scoop", "reach")
-
-
-class BaselineError(ReasonerError, ValueError):
-    """A baseline was called wrongly (unknown task, duplicate candidate names, bad option),
-    or broke its own contract."""
 
 
 class BaselineUnavailable(ReasonerError, RuntimeError):
@@ -189,25 +186,17 @@ class Ranking:
 
 
 # ----------------------------------------------------------------------------- inputs
-def canonical_task(task: str) -> tuple[str, str]:
-    """``(task name, env id)`` of a task name (``"pull"``) or an env id (``"ToolPull-v0"``).
+def baseline_task(task: str) -> TaskSpec:
+    """The spec of a task name (``"pull"``) or env id (``"ToolPull-v0"``), as baselines look it up.
 
     Raises:
-        BaselineError: The task is unknown; the message lists the valid names.
+        UnknownTaskError: The task is unknown (a :class:`BaselineError`; lists the valid names).
     """
-    from toolanalogy_envs.rollout import TASK_ENV_IDS
-
-    for name, env_id in TASK_ENV_IDS.items():
-        if task in (name, env_id):
-            return name, env_id
-    valid = [*TASK_ENV_IDS, *TASK_ENV_IDS.values()]
-    raise BaselineError(f"unknown task {task!r}; valid: {', '.join(valid)}")
+    return lookup_task(task, lead="valid")
 
 
 def _resolve_tool(tool: Any) -> Any:
     if isinstance(tool, str):
-        from toolanalogy_envs import make_tool
-
         return make_tool(tool)
     if not all(hasattr(tool, a) for a in ("name", "mesh", "mass", "keypoints", "content_hash")):
         raise BaselineError(f"expected a toolanalogy_envs.Tool or a tool name, got "
@@ -272,7 +261,7 @@ class Baseline(abc.ABC):
             BaselineError: Bad arguments, or the implementation broke the contract.
         """
         started = time.perf_counter()
-        task_name, _env_id = canonical_task(task)
+        task_name = baseline_task(task).name
         tools = resolve_candidates(candidates)
         source_tool = _resolve_tool(source)
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:

@@ -22,7 +22,11 @@ import os
 from collections.abc import Callable, Iterable
 from typing import Any
 
+from toolanalogy_envs.objects import make_tool, tool_names
 from toolanalogy_reasoner.baselines.base import Baseline, BaselineError, Ranking
+from toolanalogy_reasoner.ground_truth import DEFAULT_STORE, ground_truth
+from toolanalogy_reasoner.sweeps import grid, run_sweep
+from toolanalogy_reasoner.tasks import lookup_task
 
 __all__ = ["GTObjectBaseline"]
 
@@ -65,17 +69,10 @@ class GTObjectBaseline(Baseline):
     def _store(self) -> Any:
         if self.store is not None:
             return self.store if not isinstance(self.store, (str, os.PathLike)) else str(self.store)
-        from toolanalogy_reasoner.ground_truth import DEFAULT_STORE
-
         DEFAULT_STORE.parent.mkdir(parents=True, exist_ok=True)
         return DEFAULT_STORE
 
     def _rank(self, task: str, candidates: list[Any], source: Any, *, seed: int) -> Ranking:
-        from toolanalogy_envs.objects import make_tool, tool_names
-        from toolanalogy_envs.rollout import env_id_for
-        from toolanalogy_reasoner.ground_truth import ground_truth
-        from toolanalogy_reasoner.sweeps import grid, run_sweep
-
         library = set(tool_names(task=task, role="library"))
         in_library = [t for t in candidates if t.name in library
                       and make_tool(t.name).content_hash == t.content_hash]
@@ -93,8 +90,8 @@ class GTObjectBaseline(Baseline):
                 per_seed[name] = list(truth.successes)
             n_run, n_skipped = gt.n_run, gt.n_skipped
         if others:
-            result = run_sweep(grid([env_id_for(task)], others, seeds=list(self.seeds)), store,
-                               self.executor, rollout_fn=self.rollout_fn,
+            jobs = grid([lookup_task(task).env_id], others, seeds=list(self.seeds))
+            result = run_sweep(jobs, store, self.executor, rollout_fn=self.rollout_fn,
                                progress=self.progress)
             rows: dict[str, list[Any]] = {}
             for row in result.rows:

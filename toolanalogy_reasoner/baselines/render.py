@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 import toolanalogy_envs  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
-from toolanalogy_reasoner.baselines.base import BaselineError, canonical_task
+from toolanalogy_reasoner.baselines.base import BaselineError, baseline_task
 from toolanalogy_reasoner.errors import ReasonerError
 
 __all__ = [
@@ -355,7 +355,7 @@ def render_tool_views(
         BaselineError: An unknown view, or a bad size or span.
         RenderError: The scene could not be built or rendered.
     """
-    _task, env_id = canonical_task(task)
+    env_id = baseline_task(task).env_id
     unknown = [v for v in views if v not in VIEWS]
     if unknown:
         raise BaselineError(f"unknown views {unknown}; valid: {', '.join(VIEWS)}")
@@ -410,7 +410,7 @@ def render_task_image(task: str, tool: Any, *, seed: int, width: int = 320,
     Returns:
         (height, width, 3) uint8 RGB, with the robot's visual meshes and shadows.
     """
-    _task, env_id = canonical_task(task)
+    env_id = baseline_task(task).env_id
     if isinstance(tool, str):
         tool = toolanalogy_envs.make_tool(tool)
     return _task_image(env_id, tool, tool.content_hash, int(seed), int(width), int(height)).copy()

@@ -41,9 +41,14 @@ import numpy as np
 import toolanalogy_envs  # noqa: F401  (sets MUJOCO_GL for headless rendering before mujoco loads)
 
 # isort: split
+import gymnasium as gym
 import mujoco
 
+from toolanalogy_envs import spot
+from toolanalogy_envs.errors import UnknownNameError
+from toolanalogy_envs.spot import SpotToolEnv
 from toolanalogy_reasoner.errors import ReasonerError
+from toolanalogy_reasoner.tasks import lookup_task
 
 __all__ = ["CameraPose", "Observation", "PerceptionError", "observe_env", "observe_object"]
 
@@ -266,11 +271,7 @@ def _support_height(points_bg: np.ndarray, object_points: np.ndarray) -> float:
 
 def _clear_view(env: Any, data: mujoco.MjData) -> None:
     """Move a robot that stands on the object out of the picture (Spot on the platform)."""
-    from toolanalogy_envs.spot import SpotToolEnv
-
     if isinstance(env, SpotToolEnv):
-        from toolanalogy_envs import spot
-
         joint = env.model.joint("freejoint").id  # Spot's floating base
         adr = env.model.jnt_qposadr[joint]
         data.qpos[adr:adr + 3] = getattr(spot, "_PARK_POS", _SPOT_AWAY)
@@ -314,10 +315,6 @@ def observe_object(
         PerceptionError: If the object is not visible, or on bad arguments.
         UnknownNameError: On an unknown task, tool or camera name.
     """
-    import gymnasium as gym
-
-    from toolanalogy_envs.rollout import TASK_ENV_IDS, env_id_for
-
     if n_points < 1:
         raise PerceptionError(f"n_points must be >= 1, got {n_points}")
     if depth_noise < 0:
@@ -327,8 +324,8 @@ def observe_object(
             f"the camera pose is {camera.width}x{camera.height} px but the image is "
             f"{width}x{height}; pass width/height matching the pose"
         )
-    env_id = env_id_for(task)
-    task_name = next(n for n, e in TASK_ENV_IDS.items() if e == env_id)
+    spec = lookup_task(task)
+    env_id, task_name = spec.env_id, spec.name
     rng = np.random.default_rng(seed)
     env: Any = gym.make(env_id, tool=tool, render_mode="depth_array", width=width,
                         height=height, visual_meshes=False).unwrapped
@@ -339,8 +336,6 @@ def observe_object(
         shooter = _Shooter(env, data)
         try:
             if isinstance(camera, str):
-                from toolanalogy_envs.errors import UnknownNameError
-
                 names = [env.model.camera(i).name for i in range(env.model.ncam)]
                 if camera not in names:
                     raise UnknownNameError("camera", camera, names)

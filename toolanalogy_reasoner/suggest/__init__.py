@@ -13,7 +13,6 @@ suggester that made it.
 """
 
 from toolanalogy_reasoner.suggest.base import (
-    TASK_SOURCE_TOOLS,
     CandidateFeature,
     EditRequest,
     FeatureSuggester,
@@ -26,7 +25,6 @@ from toolanalogy_reasoner.suggest.vlm import VLMSuggester, aggregate_votes, rend
 
 __all__ = [
     "PRIORS",
-    "TASK_SOURCE_TOOLS",
     "CandidateFeature",
     "EditRequest",
     "FeatureSuggester",

@@ -21,10 +21,11 @@ import re
 from collections.abc import Mapping
 from typing import Any
 
-from toolanalogy_reasoner.errors import ReasonerError
+from toolanalogy_envs import Tool, make_tool
+from toolanalogy_reasoner.errors import SuggestError
+from toolanalogy_reasoner.tasks import TaskSpec, lookup_task
 
 __all__ = [
-    "TASK_SOURCE_TOOLS",
     "CandidateFeature",
     "EditRequest",
     "FeatureSuggester",
@@ -32,44 +33,26 @@ __all__ = [
     "Suggestion",
     "check_editable",
     "normalise_feature_name",
-    "resolve_task",
     "resolve_tool",
+    "suggest_task",
 ]
 
-#: Task -> (env id, source tool name).
-TASK_SOURCE_TOOLS: dict[str, tuple[str, str]] = {
-    "pull": ("ToolPull-v0", "hockey_stick"),
-    "scoop": ("ToolScoop-v0", "wooden_spoon"),
-    "reach": ("ToolReach-v0", "step_box"),
-}
+def suggest_task(task: str) -> TaskSpec:
+    """The spec of a task name or env id, as the suggesters report an unknown one.
+
+    Raises:
+        UnknownTaskError: An unknown task (a :class:`SuggestError`; lists the valid names).
+    """
+    return lookup_task(task, lead="valid tasks")
 
 
-class SuggestError(ReasonerError, ValueError):
-    """A suggester was called wrongly: unknown task, a tool without a part tree, bad options."""
-
-
-def resolve_task(task: str) -> str:
-    """The task name (``"pull"``, ``"scoop"``, ``"reach"``) of a task name or env id."""
-    if isinstance(task, str):
-        key = task.strip().lower()
-        if key in TASK_SOURCE_TOOLS:
-            return key
-        for name, (env_id, _) in TASK_SOURCE_TOOLS.items():
-            if task.strip() == env_id:
-                return name
-    valid = [*TASK_SOURCE_TOOLS, *(e for e, _ in TASK_SOURCE_TOOLS.values())]
-    raise SuggestError(f"unknown task {task!r}; valid tasks: {', '.join(valid)}")
-
-
-def resolve_tool(tool: Any, task: str | None = None) -> Any:
+def resolve_tool(tool: Tool | str | None, task: str | None = None) -> Tool:
     """A :class:`~toolanalogy_envs.Tool` from a Tool, a registered name, or None (the task's
     source tool)."""
-    from toolanalogy_envs import Tool, make_tool
-
     if tool is None:
         if task is None:
             raise SuggestError("no source tool given; pass a Tool or a registered tool name")
-        tool = TASK_SOURCE_TOOLS[resolve_task(task)][1]
+        tool = suggest_task(task).source_tool
     if isinstance(tool, str):
         return make_tool(tool)
     if not isinstance(tool, Tool):

@@ -82,8 +82,8 @@ from toolanalogy_reasoner.suggest.base import (
     SuggestError,
     Suggestion,
     check_editable,
-    resolve_task,
     resolve_tool,
+    suggest_task,
 )
 
 __all__ = ["FAMILY_OPERATIONS", "PAPER_NAMES", "PRIORS", "OfflineSuggester"]
@@ -280,7 +280,7 @@ class OfflineSuggester(FeatureSuggester):
         Raises:
             SuggestError: Unknown task, or a tool without a part tree.
         """
-        task = resolve_task(task)
+        task = suggest_task(task).name
         tool = resolve_tool(source_tool, task)
         assembly = tool.assembly
         if assembly is None:

@@ -28,7 +28,6 @@ import numpy as np
 
 from toolanalogy_reasoner.suggest import prompts
 from toolanalogy_reasoner.suggest.base import (
-    TASK_SOURCE_TOOLS,
     CandidateFeature,
     EditRequest,
     FeatureSuggester,
@@ -36,8 +35,8 @@ from toolanalogy_reasoner.suggest.base import (
     Suggestion,
     check_editable,
     normalise_feature_name,
-    resolve_task,
     resolve_tool,
+    suggest_task,
 )
 from toolanalogy_reasoner.vlm.client import VLMClient, chat_messages, encode_png
 
@@ -58,7 +57,7 @@ def render_task_image(task: str, tool: Any, *, seed: int = 0, width: int = 640,
 
     import toolanalogy_envs  # noqa: F401 - registers the envs
 
-    env_id = TASK_SOURCE_TOOLS[resolve_task(task)][0]
+    env_id = suggest_task(task).env_id
     env = gym.make(env_id, tool=tool, render_mode="rgb_array", width=width, height=height)
     try:
         env.reset(seed=seed)
@@ -235,7 +234,7 @@ class VLMSuggester(FeatureSuggester):
             MalformedReplyError: Replies stayed malformed after the client's retries.
             VLMError: The endpoint failed (timeouts, HTTP errors) after the retries.
         """
-        task = resolve_task(task)
+        task = suggest_task(task).name
         tool = resolve_tool(source_tool, task)
         if image is None:
             image = render_task_image(task, tool, width=self.image_size[0],

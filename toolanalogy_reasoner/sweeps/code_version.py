@@ -19,7 +19,9 @@ import pathlib
 from collections.abc import Callable
 from typing import Any
 
+import toolanalogy_envs
 from toolanalogy_reasoner.sweeps.store import ROLLOUT_SCHEMA_VERSION
+from toolanalogy_reasoner.tasks import lookup_task
 
 __all__ = ["default_code_version", "task_code_version"]
 
@@ -34,8 +36,6 @@ def default_code_version(rollout_fn: Callable[..., Any] | None = None) -> str:
     Returns:
         E.g. ``"toolanalogy_envs=0.1.0;rollout_schema=1"``.
     """
-    import toolanalogy_envs
-
     version = (
         f"toolanalogy_envs={toolanalogy_envs.__version__};rollout_schema={ROLLOUT_SCHEMA_VERSION}"
     )
@@ -57,18 +57,11 @@ def task_code_version(task: str) -> str:
         at module level or inside functions, followed transitively.
 
     Raises:
-        UnknownNameError: ``task`` is not a registered task (lists the valid names).
+        UnknownTaskError: ``task`` is not a registered task (lists the valid names).
     """
-    import gymnasium as gym
-
-    import toolanalogy_envs
-    from toolanalogy_envs.rollout import TASK_ENV_IDS, env_id_for
-
-    env_id = env_id_for(task)
-    name = next(k for k, v in TASK_ENV_IDS.items() if v == env_id)
+    spec = lookup_task(task)
     root = pathlib.Path(toolanalogy_envs.__file__).resolve().parent
-    entry = str(gym.spec(env_id).entry_point).split(":")[0]
-    todo = [entry, "toolanalogy_envs.rollout", "toolanalogy_envs"]
+    todo = [spec.module, "toolanalogy_envs.rollout", "toolanalogy_envs"]
     seen: dict[str, pathlib.Path] = {}
     while todo:
         module = todo.pop()
@@ -81,7 +74,7 @@ def task_code_version(task: str) -> str:
     for path in sorted(set(seen.values())):
         digest.update(path.relative_to(root).as_posix().encode())
         digest.update(_code_fingerprint(path).encode())
-    return f"{default_code_version()};{name}_src={digest.hexdigest()[:16]}"
+    return f"{default_code_version()};{spec.name}_src={digest.hexdigest()[:16]}"
 
 
 def _file_of(module: str, root: pathlib.Path) -> pathlib.Path | None:

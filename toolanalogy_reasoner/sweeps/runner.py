@@ -28,6 +28,8 @@ from typing import Any
 
 from tqdm.auto import tqdm
 
+import toolanalogy_envs
+from toolanalogy_envs import make_tool
 from toolanalogy_reasoner.errors import JobFailedError, SweepError
 from toolanalogy_reasoner.sweeps.code_version import default_code_version, task_code_version
 from toolanalogy_reasoner.sweeps.executors import (
@@ -42,6 +44,7 @@ from toolanalogy_reasoner.sweeps.store import (
     canonical_mass,
     result_key,
 )
+from toolanalogy_reasoner.tasks import lookup_task
 
 __all__ = [
     "Job",
@@ -56,8 +59,6 @@ __all__ = [
 
 def _resolve_tool(tool: Any) -> Any:
     if isinstance(tool, str):
-        from toolanalogy_envs import make_tool
-
         return make_tool(tool)
     missing = [a for a in ("name", "mass", "content_hash") if not hasattr(tool, a)]
     if missing:
@@ -242,22 +243,13 @@ class SweepResult:
         return "\n".join(lines)
 
 
-def _default_rollout() -> Callable[..., Any]:
-    from toolanalogy_envs import rollout
-
-    return rollout
-
-
 def _canonical_tasks(jobs: Sequence[Job], rollout_fn: Callable[..., Any]) -> list[Job]:
     """For ``toolanalogy_envs.rollout``, name each task by its env id (``pull`` ->
     ``ToolPull-v0``), so both spellings share keys, and refuse unknown tasks before any worker
     starts. Other rollout functions get their tasks as given."""
-    import toolanalogy_envs
-    from toolanalogy_envs.rollout import env_id_for
-
-    if rollout_fn is not getattr(toolanalogy_envs, "rollout", None):
+    if rollout_fn is not toolanalogy_envs.rollout:
         return list(jobs)
-    env_ids = {task: env_id_for(task) for task in {job.task for job in jobs}}
+    env_ids = {task: lookup_task(task).env_id for task in {job.task for job in jobs}}
     return [
         job if env_ids[job.task] == job.task else dataclasses.replace(job, task=env_ids[job.task])
         for job in jobs
@@ -269,12 +261,10 @@ def _code_versions(jobs: Sequence[Job], rollout_fn: Callable[..., Any],
     """The code version of each task's keys: ``code_version`` when given; else, for
     ``toolanalogy_envs.rollout``, :func:`task_code_version` of the task (its simulator code);
     else :func:`default_code_version` of the custom ``rollout_fn``."""
-    import toolanalogy_envs
-
     tasks = {job.task for job in jobs}
     if code_version is not None:
         return dict.fromkeys(tasks, code_version)
-    if rollout_fn is getattr(toolanalogy_envs, "rollout", None):
+    if rollout_fn is toolanalogy_envs.rollout:
         return {task: task_code_version(task) for task in tasks}
     return dict.fromkeys(tasks, default_code_version(rollout_fn))
 
@@ -318,7 +308,7 @@ def run_sweep(
     if on_error not in ("raise", "skip"):
         raise SweepError(f"on_error must be 'raise' or 'skip', got {on_error!r}")
     started = time.perf_counter()
-    rollout_fn = _default_rollout() if rollout_fn is None else rollout_fn
+    rollout_fn = toolanalogy_envs.rollout if rollout_fn is None else rollout_fn
 
     for job in jobs:
         if not isinstance(job, Job):
