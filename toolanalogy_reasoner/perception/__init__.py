@@ -22,8 +22,9 @@ Example::
     print(obs.points.shape, full.points.shape, mass.kg, mass.saturated, mass.lifted)
 """
 
+from toolanalogy_envs.weighing import WeighingEnv
 from toolanalogy_reasoner.perception.completion import SymmetryCompletion, complete_symmetric
-from toolanalogy_reasoner.perception.mass import MassEstimate, WeighingEnv, estimate_mass
+from toolanalogy_reasoner.perception.mass import MassEstimate, estimate_mass
 from toolanalogy_reasoner.perception.observe import (
     CameraPose,
     Observation,

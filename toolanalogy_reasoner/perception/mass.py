@@ -51,17 +51,16 @@ come back as lower bounds. So the robot first looks at the object in the weighin
 grasps it at the seen point nearest the centroid of the seen surface where the cross-section
 fits the fingers (:func:`weighing_grasp`); if that gives no full reading it also weighs at
 the keypoint grasp and returns the better reading (a full one, else the larger bound: both are
-bounds). ``grasp="keypoint"`` weighs at the keypoint grasp only (before 12 Dec 14:30 the only
-behaviour).
+bounds). ``grasp="keypoint"`` weighs at the keypoint grasp only.
 
-Scene. Every task's objects are weighed in one weighing scene, :class:`WeighingEnv`: the Panda
-task base (the table, the robot, the same contact and gripper physics as ToolPull-v0 and
-ToolScoop-v0) with only the object on the table. The reach task's robot is Spot; weighing a
-platform with Spot's arm would need its own grasp controller, so reach objects are weighed by
-the same Panda routine (a platform wider than the 8 cm fingers comes back with a lower bound,
-usually 0). The object lies with its weighing grasp at a spot 0.45 m in front of the robot,
-turned so that its body extends away from the robot as seen from the keypoint grasp; the seed
-moves that spot by up to 2 cm.
+Scene. Every task's objects are weighed in one weighing scene,
+:class:`~toolanalogy_envs.weighing.WeighingEnv`: the Panda task base (the table, the robot, the
+same contact and gripper physics as ToolPull-v0 and ToolScoop-v0) with only the object on the
+table. The reach task's robot is Spot; weighing a platform with Spot's arm would need its own
+grasp controller, so reach objects are weighed by the same Panda routine (a platform wider than
+the 8 cm fingers comes back with a lower bound, usually 0). The object lies with its weighing
+grasp at a spot 0.45 m in front of the robot, turned so that its body extends away from the
+robot as seen from the keypoint grasp; the seed moves that spot by up to 2 cm.
 
 The keypoint grasp is the tool's own ``grasp`` (given, or transferred by the reasoner: pass
 ``grasp_point``). Nothing of the object's mass is read: the simulator uses it, the estimate only
@@ -71,7 +70,7 @@ sees torques (and, for the grasp, depth pixels and the object's tracked pose).
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, ClassVar
+from typing import Any
 
 import numpy as np
 
@@ -79,15 +78,20 @@ import toolanalogy_envs  # noqa: F401  (MUJOCO_GL before mujoco loads)
 
 # isort: split
 import mujoco
+from scipy.spatial import cKDTree
 
-from toolanalogy_envs.panda import JOINT_TORQUE_LIMITS, PandaToolEnv, _ik_model
-from toolanalogy_reasoner.perception.observe import PerceptionError
+from toolanalogy_envs.base import resolve_tool
+from toolanalogy_envs.errors import ToolAnalogyError
+from toolanalogy_envs.panda import JOINT_TORQUE_LIMITS, _ik_model
+from toolanalogy_envs.skills.pull import PullSkill
+from toolanalogy_envs.tool import Tool
+from toolanalogy_envs.weighing import WeighingEnv
+from toolanalogy_reasoner.perception.observe import PerceptionError, observe_env
+from toolanalogy_reasoner.tasks import lookup_task
 
-__all__ = ["MassEstimate", "WeighingEnv", "estimate_mass", "payload_wrench", "weighing_grasp"]
+__all__ = ["MassEstimate", "estimate_mass", "payload_wrench", "weighing_grasp"]
 
 GRAVITY = 9.81  # [m/s^2] magnitude; the scenes use MuJoCo's default (0, 0, -9.81)
-_WEIGH_SPOT = (0.45, -0.25)  # [m] nominal world (x, y) of the grasp keypoint
-_WEIGH_JITTER = 0.02  # [m] half-range of the seeded offset of that spot
 _SETTLE = 0.6  # [s] hold before the measurement window
 _WINDOW = 0.4  # [s] measurement window
 _SATURATION = 0.97  # fraction of a joint's torque limit that counts as saturated
@@ -149,76 +153,6 @@ class MassEstimate:
         return self.saturated or not self.lifted
 
 
-class WeighingEnv(PandaToolEnv):
-    """The weighing scene: the Panda on its table with one object to lift (not a task).
-
-    The robot, table, gripper and contact physics are those of the Panda tasks
-    (:class:`~toolanalogy_envs.panda.PandaToolEnv`). ``reset(seed)`` lays the object flat (its
-    frame's z up) with its ``grasp`` keypoint over a spot 0.45 m in front of the robot and
-    0.25 m to its right (moved by up to 2 cm by the seed), turned about z so that the object's
-    body (the centroid of its mesh, seen from the grasp keypoint) points along +x, away from
-    the robot. There is no success test; :func:`estimate_mass` drives it.
-
-    Args:
-        tool: The object (a Tool, a registered name or a tool file).
-        tool_mass: Optional mass override [kg].
-        anchor: A tool-frame point (3,) [m] that sets the yaw instead of ``grasp`` (the body
-            points away from the robot as seen from it); the ``grasp`` keypoint still goes to
-            the spot. :func:`estimate_mass` passes the keypoint grasp, so a weighing at
-            another grasp lays the object out the same way, shifted along itself.
-        **kwargs: Other :class:`~toolanalogy_envs.base.ToolEnv` arguments.
-    """
-
-    task_name: ClassVar[str] = "weigh"
-    source_tool: ClassVar[str] = "hockey_stick"
-
-    def __init__(self, tool: Any = None, tool_mass: float | None = None,
-                 anchor: np.ndarray | None = None, **kwargs: Any) -> None:
-        self.anchor = None if anchor is None else np.asarray(anchor, dtype=float).reshape(3)
-        super().__init__(tool=tool, tool_mass=tool_mass, **kwargs)
-
-    def tool_held(self) -> bool:
-        """True when both fingers touch the object and the table does not.
-
-        The same test as ``ToolPullEnv.tool_held`` (the pull skill's grasp-and-lift reports it),
-        from the Panda base's public contact queries.
-        """
-        return self.tool_in_gripper() and self.tool_contacts(self._table_only) == 0
-
-    def _cache_ids(self) -> None:
-        super()._cache_ids()
-        self._table_only = np.array([self.table_geom])
-
-    def _add_fixtures(self, spec: mujoco.MjSpec) -> None:
-        return None
-
-    def _reset_task(self) -> None:
-        tool = self.tool
-        grasp = np.asarray(tool.keypoints["grasp"], dtype=float)
-        anchor = grasp if self.anchor is None else self.anchor
-        body = np.asarray(tool.mesh.centroid, dtype=float) - anchor
-        yaw = -float(np.arctan2(body[1], body[0])) if np.hypot(body[0], body[1]) > 1e-6 else 0.0
-        c, s = np.cos(yaw), np.sin(yaw)
-        spot = np.asarray(_WEIGH_SPOT) + self.np_random.uniform(-_WEIGH_JITTER, _WEIGH_JITTER, 2)
-        origin = spot - np.array([c * grasp[0] - s * grasp[1], s * grasp[0] + c * grasp[1]])
-        self.place_tool(origin, yaw, 0.0)
-
-    def _task_obs(self) -> np.ndarray:
-        return np.zeros(0)
-
-    def _evaluate(self) -> dict[str, Any]:
-        return {"is_success": False}
-
-    def _reward_terms(self, evaluation: dict[str, Any]) -> dict[str, float]:
-        return {}
-
-    def make_skill(self):
-        """The pull skill, whose grasp-and-lift phase does the lifting."""
-        from toolanalogy_envs.skills.pull import PullSkill
-
-        return PullSkill(self)
-
-
 def payload_wrench(q: np.ndarray, tau_payload: np.ndarray) -> tuple[np.ndarray, float]:
     """Least-squares external wrench on the hand at the TCP from payload joint torques.
 
@@ -267,16 +201,9 @@ class _UnloadedArm:
         return w, float(np.linalg.norm(jt @ w + tau_payload))
 
 
-def _hand_relative(env: PandaToolEnv) -> tuple[np.ndarray, np.ndarray]:
-    """The object's pose in the TCP frame: position (3,) [m] and rotation (3, 3)."""
-    tcp, rot = env.tcp_pose()
-    pos, r_tool = env.tool_pose()
-    return rot.T @ (pos - tcp), rot.T @ r_tool
-
-
 def estimate_mass(
     task: str,
-    tool: Any,
+    tool: Tool | str,
     *,
     seed: int,
     grasp_point: np.ndarray | None = None,
@@ -300,8 +227,7 @@ def estimate_mass(
             the object (:func:`weighing_grasp`: the graspable cross-section nearest the
             centroid of the seen points), then, if that does not give a full reading, at the
             keypoint grasp, and return the better reading (module docstring).
-            ``"keypoint"``: weigh at the keypoint grasp only (the behaviour before 14:30 on
-            12 Dec).
+            ``"keypoint"``: weigh at the keypoint grasp only.
 
     Returns:
         The :class:`MassEstimate`; ``details["attempts"]`` lists every weighing made.
@@ -310,12 +236,7 @@ def estimate_mass(
         PerceptionError: On bad arguments, or if every weighing became unstable.
         UnknownNameError: On an unknown task or tool name.
     """
-    from toolanalogy_envs.base import resolve_tool
-    from toolanalogy_envs.errors import ToolAnalogyError
-    from toolanalogy_envs.rollout import TASK_ENV_IDS, env_id_for
-
-    env_id = env_id_for(task)
-    task_name = next(n for n, e in TASK_ENV_IDS.items() if e == env_id)
+    task_name = lookup_task(task).name
     if torque_noise < 0:
         raise PerceptionError(f"torque_noise must be >= 0 [N m], got {torque_noise}")
     if grasp not in _GRASP_MODES:
@@ -324,16 +245,7 @@ def estimate_mass(
     keypoint = np.asarray(obj.keypoints["grasp"] if grasp_point is None else grasp_point,
                           dtype=float).reshape(3)
     obj = dataclasses.replace(obj, keypoints={**obj.keypoints, "grasp": keypoint})
-    plan: list[tuple[str, np.ndarray]] = []
-    view_grasp = None
-    if grasp == "centroid":
-        try:
-            view_grasp = weighing_grasp(obj, seed=seed)
-        except PerceptionError:  # not seen from the scene's camera: weigh at the keypoint
-            view_grasp = None
-        if view_grasp is not None and np.linalg.norm(view_grasp - keypoint) > _REGRASP_MIN_SHIFT:
-            plan.append(("centroid", view_grasp))
-    plan.append(("keypoint", keypoint))
+    plan, view_grasp = _grasp_plan(obj, keypoint, seed, grasp)
     attempts: list[dict[str, Any]] = []
     readings: list[MassEstimate] = []
     error: Exception | None = None
@@ -359,117 +271,155 @@ def estimate_mass(
     return best
 
 
-def _weigh(obj: Any, point: np.ndarray, anchor: np.ndarray, *, seed: int,
+def _grasp_plan(obj: Tool, keypoint: np.ndarray, seed: int, grasp: str
+                ) -> tuple[list[tuple[str, np.ndarray]], np.ndarray | None]:
+    """The weighings to try, in order (``(label, tool-frame grasp (3,) [m])``), and the grasp
+    the depth view gave (None when not looked for or not found)."""
+    plan: list[tuple[str, np.ndarray]] = []
+    view_grasp = None
+    if grasp == "centroid":
+        try:
+            view_grasp = weighing_grasp(obj, seed=seed)
+        except PerceptionError:  # not seen from the scene's camera: weigh at the keypoint
+            view_grasp = None
+        if view_grasp is not None and np.linalg.norm(view_grasp - keypoint) > _REGRASP_MIN_SHIFT:
+            plan.append(("centroid", view_grasp))
+    plan.append(("keypoint", keypoint))
+    return plan, view_grasp
+
+
+@dataclasses.dataclass(frozen=True)
+class _Window:
+    """What one measurement window recorded, step by step (n steps)."""
+
+    wrenches: np.ndarray  # (n, 6) payload wrench at the TCP [N, N m], world frame
+    ratios: np.ndarray  # (n, 7) |arm torque| / limit, before noise
+    residuals: np.ndarray  # (n,) least-squares residual [N m]
+    hung_free: bool  # only the hand and the fingers touched the object, at every step
+    upward_only: bool  # anything else it touched could only push it up, at every step
+    accel: float  # [m/s^2] mean vertical acceleration of the object's centre
+    raised: float  # [m] rise of the object's lowest point since it rested on the table
+    slip_angle: float  # [deg] rotation of the object in the hand over the window
+    slip_shift: float  # [m] translation of the object in the hand over the window
+    grasp_metrics: dict[str, Any]  # the pull skill's grasp-and-lift metrics
+
+
+def _weigh(obj: Tool, point: np.ndarray, anchor: np.ndarray, *, seed: int,
            torque_noise: float) -> MassEstimate:
     """One weighing of ``obj`` grasped at ``point`` (tool frame), laid out by ``anchor``."""
-    from toolanalogy_envs.skills.pull import PullSkill
-
     held = dataclasses.replace(obj, keypoints={**obj.keypoints, "grasp": np.asarray(point)})
     rng = np.random.default_rng(seed)
     env = WeighingEnv(tool=held, anchor=anchor)
     try:
         env.reset(seed=seed)
-        skill = PullSkill(env)
-        metrics: dict[str, Any] = {"descent_blocked": False}
-        skill.metrics = metrics
-        lowest_rest = float(skill._tool_points_world()[:, 2].min())
-        ok = skill._grasp_and_lift(metrics) and skill.wait(_SETTLE)
-        if not ok:
-            raise PerceptionError(
-                f"the weighing simulation of {obj.name!r} became unstable (seed {seed}); try "
-                "another seed"
-            )
-        m, d = env.model, env.data
-        unloaded = _UnloadedArm()
-        limits = np.asarray(JOINT_TORQUE_LIMITS)
-        n = max(1, int(round(_WINDOW / m.opt.timestep)))
-        vadr = np.concatenate([env._arm_vadr, _finger_dofs(env)])  # the robot's 9 dofs
-        hand = _hand_geoms(env)
-        centre = np.asarray(obj.mesh.centroid, dtype=float)  # tracked point, tool frame
-        wrenches, ratios, residuals = [], [], []
-        free_all, upward_all = True, True
-        min_cos = float(np.cos(np.radians(_MAX_TILT_TABLE)))
-        pose0 = _hand_relative(env)
-        v0 = _point_velocity(env, centre)
-        for _ in range(n):
-            if not env.physics_step(1):
-                raise PerceptionError(f"the weighing simulation of {obj.name!r} became unstable")
-            q = env.ik_qpos()
-            tau = d.qfrc_actuator[env._arm_vadr].copy()
-            ratios.append(np.abs(tau) / limits)
-            if torque_noise > 0:
-                tau += rng.normal(0.0, torque_noise, 7)
-            w, res = unloaded.payload(q, d.qvel[vadr], d.qacc[vadr], tau)
-            wrenches.append(w)
-            residuals.append(res)
-            free, upward = _contact_state(env, hand, min_cos)
-            free_all &= free
-            upward_all &= upward
-        v1 = _point_velocity(env, centre)
-        pose1 = _hand_relative(env)
-        raised = float(skill._tool_points_world()[:, 2].min()) - lowest_rest
-        duration = n * m.opt.timestep
+        window = _record_window(env, obj, seed, rng, torque_noise)
     finally:
         env.close()
-    wrenches_a = np.asarray(wrenches)
-    w = wrenches_a.mean(axis=0)
+    return _reading(window, point, seed)
+
+
+def _record_window(env: WeighingEnv, obj: Tool, seed: int, rng: np.random.Generator,
+                   torque_noise: float) -> _Window:
+    """Grasp and lift the object, settle, then record every physics step of the window."""
+    skill = PullSkill(env)
+    metrics: dict[str, Any] = {"descent_blocked": False}
+    skill.metrics = metrics
+    lowest_rest = float(skill._tool_points_world()[:, 2].min())
+    if not (skill._grasp_and_lift(metrics) and skill.wait(_SETTLE)):
+        raise PerceptionError(
+            f"the weighing simulation of {obj.name!r} became unstable (seed {seed}); try "
+            "another seed"
+        )
+    m, d = env.model, env.data
+    unloaded = _UnloadedArm()
+    limits = np.asarray(JOINT_TORQUE_LIMITS)
+    n = max(1, int(round(_WINDOW / m.opt.timestep)))
+    centre = np.asarray(obj.mesh.centroid, dtype=float)  # tracked point, tool frame
+    wrenches, ratios, residuals = [], [], []
+    free_all, upward_all = True, True
+    min_cos = float(np.cos(np.radians(_MAX_TILT_TABLE)))
+    pose0 = env.tool_pose_in_hand()
+    v0 = env.tool_point_velocity(centre)
+    for _ in range(n):
+        if not env.physics_step(1):
+            raise PerceptionError(f"the weighing simulation of {obj.name!r} became unstable")
+        tau = d.qfrc_actuator[env.arm_dofs].copy()
+        ratios.append(np.abs(tau) / limits)
+        if torque_noise > 0:
+            tau += rng.normal(0.0, torque_noise, 7)
+        dofs = env.robot_dofs
+        w, res = unloaded.payload(env.ik_qpos(), d.qvel[dofs], d.qacc[dofs], tau)
+        wrenches.append(w)
+        residuals.append(res)
+        free, upward = _contact_state(env, env.hand_geom_mask, min_cos)
+        free_all &= free
+        upward_all &= upward
+    v1 = env.tool_point_velocity(centre)
+    pose1 = env.tool_pose_in_hand()
+    angle = np.clip((np.trace(pose0[1].T @ pose1[1]) - 1) / 2, -1.0, 1.0)
+    return _Window(
+        wrenches=np.asarray(wrenches), ratios=np.asarray(ratios),
+        residuals=np.asarray(residuals), hung_free=bool(free_all),
+        upward_only=bool(upward_all), accel=float((v1[2] - v0[2]) / (n * m.opt.timestep)),
+        raised=float(skill._tool_points_world()[:, 2].min()) - lowest_rest,
+        slip_angle=float(np.degrees(np.arccos(angle))),
+        slip_shift=float(np.linalg.norm(pose1[0] - pose0[0])), grasp_metrics=dict(metrics))
+
+
+def _reading(window: _Window, point: np.ndarray, seed: int) -> MassEstimate:
+    """The mass and its flags from a recorded window (module docstring, steps 3 and 4)."""
+    n = len(window.wrenches)
+    w = window.wrenches.mean(axis=0)
     force, moment = w[:3], w[3:]
     # Momentum balance over the window: what the hand and the table together hold up is
     # m (g + mean vertical acceleration); the table can only push up.
-    accel = float((v1[2] - v0[2]) / duration)
+    accel = window.accel
     support = GRAVITY + accel
     measured = max(0.0, float(-force[2] / support)) if support > 0.5 * GRAVITY else 0.0
     # Held, or resting on the table top, the reading bounds the mass from below; touching
     # anything else, friction may have pulled the object down, so it bounds nothing.
-    kg = measured if (free_all or upward_all) else 0.0
-    fz = -wrenches_a[:, 2] / GRAVITY
+    kg = measured if (window.hung_free or window.upward_only) else 0.0
+    fz = -window.wrenches[:, 2] / GRAVITY
     spread = float(np.std(fz))
     quasi_static = bool(abs(accel) <= _MAX_MEAN_ACCEL * GRAVITY
                         and spread <= _MAX_SPREAD_KG + _MAX_SPREAD * measured)
-    lifted = bool(free_all and raised >= _MIN_RAISE and quasi_static)
-    saturated = bool(np.any(np.max(ratios, axis=0) >= _SATURATION))
+    lifted = bool(window.hung_free and window.raised >= _MIN_RAISE and quasi_static)
+    peak = np.max(window.ratios, axis=0)
+    saturated = bool(np.any(peak >= _SATURATION))
     if saturated or not lifted:
         # A bound, from a reading that may swing (a chattering grasp): two standard errors of
         # the window mean below it, which also covers the simulator's contact-force
         # bookkeeping under chatter (measured up to 1 % above the weight).
         kg = max(0.0, kg - _BOUND_SIGMAS * spread / np.sqrt(n))
-    com = np.cross(force, moment) / max(float(force @ force), 1e-12)
-    peak = np.max(ratios, axis=0)
-    slip_angle = float(np.degrees(np.arccos(np.clip((np.trace(pose0[1].T @ pose1[1]) - 1) / 2,
-                                                    -1.0, 1.0))))
-    slip_shift = float(np.linalg.norm(pose1[0] - pose0[0]))
-    steady = bool(slip_angle <= _MAX_SLIP_ANGLE and slip_shift <= _MAX_SLIP_SHIFT)
-    return MassEstimate(
-        kg=kg,
-        saturated=saturated,
-        lifted=lifted,
-        details={
-            "wrench": w,
-            "com_offset": com,
-            "torque_ratio": peak,
-            "residual": float(np.mean(residuals)),
-            "slip_angle": slip_angle,
-            "slip_shift": slip_shift,
-            "steady": steady,
-            "hung_free": bool(free_all),
-            "upward_support_only": bool(upward_all),
-            "measured_kg": measured,
-            "mean_accel": accel,
-            "quasi_static": bool(quasi_static),
-            "static_kg": max(0.0, float(-force[2] / GRAVITY)),
-            "kg_spread": spread,
-            "raised": raised,
-            "n_samples": n,
-            "grasp": dict(metrics),
-            "grasp_point": np.asarray(point, dtype=float),
-            "scene": "WeighingEnv (Panda)",
-            "method": "MuJoCo mj_inverse on the robot-only Panda model (panda._ik_model)",
-            "seed": int(seed),
-        },
-    )
+    details = {
+        "wrench": w,
+        "com_offset": np.cross(force, moment) / max(float(force @ force), 1e-12),
+        "torque_ratio": peak,
+        "residual": float(np.mean(window.residuals)),
+        "slip_angle": window.slip_angle,
+        "slip_shift": window.slip_shift,
+        "steady": bool(window.slip_angle <= _MAX_SLIP_ANGLE
+                       and window.slip_shift <= _MAX_SLIP_SHIFT),
+        "hung_free": window.hung_free,
+        "upward_support_only": window.upward_only,
+        "measured_kg": measured,
+        "mean_accel": accel,
+        "quasi_static": quasi_static,
+        "static_kg": max(0.0, float(-force[2] / GRAVITY)),
+        "kg_spread": spread,
+        "raised": window.raised,
+        "n_samples": n,
+        "grasp": window.grasp_metrics,
+        "grasp_point": np.asarray(point, dtype=float),
+        "scene": "WeighingEnv (Panda)",
+        "method": "MuJoCo mj_inverse on the robot-only Panda model (panda._ik_model)",
+        "seed": int(seed),
+    }
+    return MassEstimate(kg=kg, saturated=saturated, lifted=lifted, details=details)
 
 
-def weighing_grasp(tool: Any, *, seed: int, anchor: np.ndarray | None = None) -> np.ndarray | None:
+def weighing_grasp(tool: Tool | str, *, seed: int,
+                   anchor: np.ndarray | None = None) -> np.ndarray | None:
     """A weighing grasp chosen from one depth view of the object in the weighing scene.
 
     The object lies in :class:`WeighingEnv` as the keypoint grasp (``anchor``, default the
@@ -493,9 +443,6 @@ def weighing_grasp(tool: Any, *, seed: int, anchor: np.ndarray | None = None) ->
     Returns:
         The grasp (3,) [m] in the tool frame, or None when no slice is graspable.
     """
-    from toolanalogy_envs.base import resolve_tool
-    from toolanalogy_reasoner.perception.observe import observe_env
-
     obj = resolve_tool(tool, WeighingEnv.source_tool)
     if anchor is not None:
         obj = dataclasses.replace(obj, keypoints={**obj.keypoints, "grasp": np.asarray(anchor)})
@@ -518,8 +465,6 @@ def _grasp_from_points(points: np.ndarray, support: float,
     Each point stands for the surface patch its pixel covers, which grows with the square of
     its distance from the camera (3,) [m]; the centroid weighs the points by it, so the near
     part of a long object does not pull it closer (unweighted without a camera)."""
-    from scipy.spatial import cKDTree
-
     if len(points) < _MIN_NEIGHBOURS:
         return None
     xy = points[:, :2]
@@ -553,14 +498,7 @@ def _grasp_from_points(points: np.ndarray, support: float,
     return None
 
 
-def _hand_geoms(env: PandaToolEnv) -> np.ndarray:
-    """Lookup (ngeom,) of the geoms of the hand and the fingers."""
-    m = env.model
-    bodies = {m.body(name).id for name in ("hand", "left_finger", "right_finger")}
-    return np.array([m.geom_bodyid[g] in bodies for g in range(m.ngeom)])
-
-
-def _contact_state(env: PandaToolEnv, hand: np.ndarray, min_cos: float) -> tuple[bool, bool]:
+def _contact_state(env: WeighingEnv, hand: np.ndarray, min_cos: float) -> tuple[bool, bool]:
     """``(free, upward_only)`` for the object's contacts now.
 
     ``free``: it touches the hand or the fingers and nothing else. ``upward_only``: whatever
@@ -583,17 +521,3 @@ def _contact_state(env: PandaToolEnv, hand: np.ndarray, min_cos: float) -> tuple
         pairs[c, 0] == env.table_geom or pairs[c, 1] == env.table_geom for c in rest
     ) and all(abs(d.contact.frame[c, 2]) >= min_cos for c in rest)
     return free, bool(upward)
-
-
-def _point_velocity(env: PandaToolEnv, local: np.ndarray) -> np.ndarray:
-    """World velocity (3,) [m/s] of a point fixed in the object (tool frame), as a pose
-    tracker following the object reports it."""
-    d, a = env.data, env._tool_vadr
-    _, rot = env.tool_pose()
-    omega = rot @ d.qvel[a + 3 : a + 6]  # the free joint's angular velocity is in the body frame
-    return d.qvel[a : a + 3] + np.cross(omega, rot @ local)
-
-
-def _finger_dofs(env: PandaToolEnv) -> np.ndarray:
-    m = env.model
-    return np.array([m.jnt_dofadr[m.joint(f"finger_joint{i}").id] for i in (1, 2)])
