@@ -14,6 +14,7 @@ from toolanalogy_envs.errors import ToolAnalogyError, UnknownNameError
 __all__ = [
     "BaselineError",
     "BenchError",
+    "ClassificationError",
     "ExecutorError",
     "JobFailedError",
     "MissingDependencyError",
@@ -73,6 +74,10 @@ class PipelineError(ReasonerError, ValueError):
 
 class BenchError(ReasonerError, ValueError):
     """The benchmark was called wrongly (unknown task or method, bad counts)."""
+
+
+class ClassificationError(ReasonerError, ValueError):
+    """The classifier was set up or called wrongly (features, ranges, model, method)."""
 
 
 class UnknownTaskError(UnknownNameError, SuggestError, BaselineError, PipelineError, BenchError):

@@ -1,8 +1,11 @@
 """Classifiers that decide whether a novel object can stand in for the source tool.
 
 * :mod:`~toolanalogy_reasoner.classify.chamfer`: fit the source tool's causal edit sliders to
-  the object's point cloud by Chamfer distance, then check the inferred feature values against
-  their working ranges (the paper's classifier).
+  the object's point cloud by Chamfer distance (the paper's classifier).
+* :mod:`~toolanalogy_reasoner.classify.vlm_boundary`: ask a VLM whether the object lies between
+  each causal feature's boundary tools (the paper's second opinion for hollow objects).
+* :mod:`~toolanalogy_reasoner.classify.decision`: the one place where values become a verdict:
+  estimate types, the working-range rule and the explanation text.
 
 Submodules are imported on first use, so ``import toolanalogy_reasoner.classify`` stays cheap.
 """
@@ -12,13 +15,20 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
+_CHAMFER = "toolanalogy_reasoner.classify.chamfer"
+_DECISION = "toolanalogy_reasoner.classify.decision"
 _LAZY = {
-    "ChamferClassifier": "toolanalogy_reasoner.classify.chamfer",
-    "Classification": "toolanalogy_reasoner.classify.chamfer",
-    "ClassificationError": "toolanalogy_reasoner.classify.chamfer",
-    "FitConfig": "toolanalogy_reasoner.classify.chamfer",
-    "FitResult": "toolanalogy_reasoner.classify.chamfer",
-    "Violation": "toolanalogy_reasoner.classify.chamfer",
+    "ChamferClassifier": _CHAMFER,
+    "Classification": _CHAMFER,
+    "ClassificationError": _CHAMFER,
+    "FitConfig": _CHAMFER,
+    "FitResult": _CHAMFER,
+    "Decision": _DECISION,
+    "DecisionRule": _DECISION,
+    "LowerBound": _DECISION,
+    "Measured": _DECISION,
+    "Violation": _DECISION,
+    "WorkingRangeRule": _DECISION,
 }
 
 

@@ -30,9 +30,14 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
 
+from toolanalogy_reasoner.classify.decision import Decision, decide_by_votes
 from toolanalogy_reasoner.errors import ReasonerError
 from toolanalogy_reasoner.suggest import prompts
+from toolanalogy_reasoner.tasks import lookup_task
 from toolanalogy_reasoner.vlm.client import VLMClient, chat_messages
 
 __all__ = [
@@ -138,10 +143,6 @@ def render_boundary_panel(
     Returns:
         PNG file bytes.
     """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-    from matplotlib.ticker import MaxNLocator
-
     clouds = [_subsample(align_cloud(_check_cloud(c, f"{label} cloud of {feature!r}"), align),
                          max_points)
               for c, (label, _, _) in zip((low, candidate, high), _COLOURS, strict=True)]
@@ -217,6 +218,11 @@ class BoundaryVerdict:
         """Features judged outside their range."""
         return tuple(f for f, v in self.per_feature.items() if not v.within_range)
 
+    def to_decision(self) -> Decision:
+        """The verdict as a :class:`~toolanalogy_reasoner.classify.decision.Decision` (the
+        deciding feature is the first judged outside)."""
+        return decide_by_votes({f: (v.yes, v.no) for f, v in self.per_feature.items()})
+
     def to_json(self) -> dict[str, Any]:
         """A JSON-ready dict (raw replies included)."""
         return {"suitable": self.suitable, "classifier": self.classifier,
@@ -250,11 +256,8 @@ class VLMBoundaryClassifier:
                                      " use VLMClient.from_env()")
         if isinstance(n_votes, bool) or not isinstance(n_votes, int) or n_votes < 1:
             raise BoundaryInputError(f"n_votes must be a positive integer, got {n_votes!r}")
-        if task is not None and task not in prompts.TASK_PROMPTS:
-            raise BoundaryInputError(f"unknown task {task!r}; use one of "
-                                     f"{', '.join(prompts.TASK_PROMPTS)} or None")
         self.client = client
-        self.task = task
+        self.task = None if task is None else lookup_task(task).name
         self.n_votes = n_votes
         self.temperature = float(temperature)
         self.view = view
@@ -346,16 +349,8 @@ class VLMBoundaryClassifier:
                                                yes=yes, no=no,
                                                reasons=tuple(j["reason"] for j in judgements))
         overall_yes = sum(1 for v in votes if v["overall_suitable"])
-        suitable = all(v.within_range for v in per_feature.values())
-        total = len(votes)
-        if suitable:
-            detail = ", ".join(f"{f} {v.yes}/{total}" for f, v in per_feature.items())
-            explanation = f"suitable: every causal feature judged within range ({detail})"
-        else:
-            detail = "; ".join(f"{f} judged outside its working range by {v.no} of {total} "
-                               "votes" for f, v in per_feature.items() if not v.within_range)
-            explanation = f"rejected: {detail}"
-        return BoundaryVerdict(suitable=suitable, per_feature=per_feature, votes=tuple(votes),
-                               raw=raw, overall_yes=overall_yes,
-                               overall_no=total - overall_yes, classifier=self.name,
-                               explanation=explanation)
+        decision = decide_by_votes({f: (v.yes, v.no) for f, v in per_feature.items()})
+        return BoundaryVerdict(suitable=decision.suitable, per_feature=per_feature,
+                               votes=tuple(votes), raw=raw, overall_yes=overall_yes,
+                               overall_no=len(votes) - overall_yes, classifier=self.name,
+                               explanation=decision.explanation)

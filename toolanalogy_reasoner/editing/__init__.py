@@ -17,6 +17,7 @@ from toolanalogy_reasoner.editing.editor import (
     edit,
     editability_report,
     feature_from_request,
+    feature_table,
     features_for,
     generic_features,
 )
@@ -57,6 +58,7 @@ __all__ = [
     "edit",
     "editability_report",
     "feature_from_request",
+    "feature_table",
     "features_for",
     "generic_features",
     "parse_request",

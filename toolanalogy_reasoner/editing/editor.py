@@ -33,6 +33,7 @@ from toolanalogy_reasoner.editing.programs import (
     program_for,
     spec_from_request,
 )
+from toolanalogy_reasoner.errors import ReasonerError
 
 __all__ = [
     "EditabilityReport",
@@ -40,6 +41,7 @@ __all__ = [
     "edit",
     "editability_report",
     "feature_from_request",
+    "feature_table",
     "features_for",
     "generic_features",
 ]
@@ -79,6 +81,19 @@ def generic_features(tool: Tool) -> dict[str, Feature]:
             continue  # e.g. a centre-of-mass edit a multi-part tool cannot do
         out.setdefault(feature.name, feature)
     return out
+
+
+def feature_table(tool: Tool, names: Iterable[str]) -> dict[str, Feature]:
+    """The features of ``tool`` that a model names: its feature table (:func:`features_for`),
+    completed with :func:`generic_features` when the table lacks one of ``names`` (or the tool
+    has no table)."""
+    try:
+        table = dict(features_for(tool))
+    except ReasonerError:
+        table = {}
+    if any(n not in table for n in names):
+        table = {**generic_features(tool), **table}
+    return table
 
 
 def feature_from_request(tool: Tool, request: Mapping[str, object] | str) -> Feature:

@@ -1,0 +1,166 @@
+"""Settings of the Chamfer classifier's slider fit (:class:`FitConfig`) and its optimisers."""
+
+from __future__ import annotations
+
+import dataclasses
+
+from toolanalogy_reasoner.errors import ClassificationError
+from toolanalogy_reasoner.geometry.align import MODES
+
+__all__ = ["METHODS", "FitConfig"]
+
+METHODS = ("fast", "sequential")
+
+
+@dataclasses.dataclass(frozen=True)
+class FitConfig:
+    """Settings of the slider fit. Point counts trade accuracy for speed.
+
+    Attributes:
+        mode: Alignment mode, ``"se2z"`` (table-top: yaw + translation) or ``"se3"``.
+        allow_flip: In ``"se2z"`` mode also try the object upside down (roll of pi).
+        model_points: Surface points sampled on each candidate tool (its KD-tree, which every
+            observed point is matched against).
+        reverse_points: Of those, the visible points matched against the observation (a
+            random subset; the model-to-observation term only needs its mean).
+        observed_points: Observed points matched against the model during the search (a
+            seeded subsample).
+        dense_observed_points: Observed points in the tree the model points are matched
+            against.
+        final_points: Points on both sides for the reported final Chamfer distance.
+        grid_values: Values per slider in the sequential search (the paper's grid).
+        passes: Sweeps over all features in the sequential search (the paper makes 2).
+        candidate_icp_iterations: ICP iterations that re-align each sequential candidate.
+        initial_icp_iterations: ICP iteration cap of the initial alignment.
+        initial_starts: PCA starts refined by ICP in the initial alignment.
+        lattice_cap: Most nodes of the fast optimiser's precomputed joint lattice.
+        max_levels: Most lattice levels per slider.
+        coarse_levels: Levels per slider of the fast optimiser's coarse stage, a sub-lattice
+            whose every node gets its own PCA + ICP alignment; the best one starts the search.
+        coarse_cap: Most coarse nodes (fewer levels per slider when there are many sliders);
+            the source node is always added.
+        coarse_icp_iterations: ICP iterations per coarse node.
+        coarse_starts: PCA starts (of the sign / quarter-turn ambiguities) refined by ICP per
+            coarse node.
+        coarse_points: Observed points (and visible model points) the coarse stage matches.
+        rounds: Coordinate-search rounds of the fast optimiser after the coarse stage.
+        window: Half-width [levels] of the windows the rounds scan around the best node.
+        search_starts: Coarse nodes (the best by cost) each searched from; the best result
+            wins.
+        node_icp_iterations: ICP steps that re-align each lattice node (fast optimiser).
+        refine: Let the fast optimiser try one sub-grid slider setting (the minimum of a
+            quadratic fitted to the best node's neighbourhood).
+        polish_icp_iterations: ICP iterations for the final candidates of the fast optimiser.
+        neighbourhood_cap: The refinement re-aligns all 3^k lattice neighbours of the best
+            node while 3^k is at most this (k <= 2 by default), else only the 2k along the
+            axes (and fits separable parabolas instead of a full quadratic).
+        reverse_weight: Weight of the model-to-observation term when the camera is unknown.
+        trim: Fraction of point pairs ICP keeps (1.0: none dropped; lower it for clutter).
+        metric: ICP metric, ``"plane"`` (point-to-plane, converges in a few steps) or
+            ``"point"``.
+        point_weight: Weight of the point-to-point term in point-to-plane ICP.
+        start_levels: Levels per slider of the multi-start lattice: slider settings at the
+            centres of equal bins of [-1, 1] (-2/3, 0, 2/3 for 3), built once per classifier.
+            Each node (and the source) gets its own PCA + ICP alignment, so an object whose
+            parts line up differently from the source's (a blade longer than the shaft, which
+            PCA then takes for the shaft) still gets a start in the right basin. 0: the source
+            only (the paper's plain sequential search).
+        start_cap: Most multi-start nodes (fewer levels per slider when there are many).
+        start_keep: Best starts the sequential search is run from; the best result wins.
+        refine_steps: Slider steps of the final continuous refinement (a coordinate search
+            with parabolic interpolation, halving the step), after the grid search; empty for
+            none. The grid's own spacing (0.2 of a slider for 11 values) is one step of the
+            discovery sweep, so without it a value is only known to half a sweep step.
+        refine_icp_iterations: ICP iterations per candidate of the continuous refinement.
+        start_step: First slider step of the refinement run straight from the best start
+            (a start is up to half a node spacing, 1/3 of a slider, from the object).
+        refine_sweeps: Most sweeps over the sliders per refinement step (each followed by
+            pattern moves along the sweep's net move, at most as many); a step ends early
+            once a sweep improves nothing.
+        surfels: Score each observed point by its distance to the model's surface, each
+            model sample taken as a disc of the surface it stands for (see
+            :func:`~toolanalogy_reasoner.geometry.icp`'s ``surfel_radius``), not to the
+            nearest sample: a 1500-point model of a 60 cm stick has samples about 1 cm apart,
+            and that spacing, not the fit, would dominate the cost.
+        foreshortening: With a known camera, thin the model's facing points by
+            foreshortening (keep-probability ``cos`` of the angle between normal and line of
+            sight, :func:`~toolanalogy_reasoner.geometry.foreshortened_mask`) before the
+            model-to-observation term: a camera gives a face seen edge-on few pixels, so the
+            observation has few points there, and evenly spread model samples would count that
+            face as missing. Measured on the 30 held-out pull sticks: the largest causal error
+            fell from 1.31 to 0.68 sweep steps (a second draw of 30: 3.47 to 1.27).
+        fast_refine_steps: The same refinement as the last stage of the fast optimiser, with
+            fewer steps; empty for none. Measured on the 30 held-out pull sticks (4 causal
+            sliders; lattice 625 nodes, coarse 81): without it 29 of 30 had a value more than
+            one sweep step off, with it 2 (CPU per object 0.3 -> 1.2 s; the sequential
+            search: 0 of 30, 2.2 s).
+        seed: Seed of every Generator the fit uses (subsampling and surface sampling).
+    """
+
+    mode: str = "se2z"
+    allow_flip: bool = False
+    model_points: int = 1500
+    reverse_points: int = 200
+    observed_points: int = 200
+    dense_observed_points: int = 1500
+    final_points: int = 1000
+    grid_values: int = 11
+    passes: int = 2
+    candidate_icp_iterations: int = 3
+    initial_icp_iterations: int = 15
+    initial_starts: int = 2
+    lattice_cap: int = 625
+    max_levels: int = 17
+    coarse_levels: int = 3
+    coarse_cap: int = 81
+    coarse_icp_iterations: int = 4
+    coarse_starts: int = 2
+    coarse_points: int = 100
+    rounds: int = 3
+    window: int = 3
+    search_starts: int = 2
+    node_icp_iterations: int = 2
+    refine: bool = True
+    polish_icp_iterations: int = 5
+    neighbourhood_cap: int = 9
+    reverse_weight: float = 0.25
+    trim: float = 1.0
+    metric: str = "plane"
+    point_weight: float = 0.1
+    start_levels: int = 3
+    start_cap: int = 81
+    start_keep: int = 1
+    refine_steps: tuple[float, ...] = (0.1, 0.05, 0.025)
+    refine_icp_iterations: int = 4
+    refine_sweeps: int = 8
+    start_step: float = 0.2
+    fast_refine_steps: tuple[float, ...] = (0.1, 0.04)
+    surfels: bool = True
+    foreshortening: bool = True
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ClassificationError(f"FitConfig.mode {self.mode!r} is not one of "
+                                      f"{', '.join(MODES)}")
+        for name in ("model_points", "reverse_points", "observed_points", "coarse_points",
+                     "dense_observed_points", "final_points", "grid_values",
+                     "passes", "lattice_cap", "max_levels", "rounds", "initial_starts"):
+            if int(getattr(self, name)) < 1:
+                raise ClassificationError(f"FitConfig.{name} must be >= 1, got "
+                                          f"{getattr(self, name)}")
+        if self.grid_values < 2 or self.max_levels < 2:
+            raise ClassificationError("FitConfig.grid_values and max_levels must be >= 2")
+        if not 0.0 <= self.reverse_weight:
+            raise ClassificationError(f"FitConfig.reverse_weight must be >= 0, got "
+                                      f"{self.reverse_weight}")
+        if not 0.0 < self.trim <= 1.0:
+            raise ClassificationError(f"FitConfig.trim must be in (0, 1], got {self.trim}")
+        if self.start_levels < 0 or self.start_keep < 1 or self.start_cap < 1:
+            raise ClassificationError("FitConfig.start_levels must be >= 0 and start_keep, "
+                                      "start_cap >= 1")
+        for name in ("refine_steps", "fast_refine_steps"):
+            steps = tuple(getattr(self, name))
+            if any(not (0.0 < float(h) <= 1.0) for h in steps):
+                raise ClassificationError(f"FitConfig.{name} must be slider steps in (0, 1], "
+                                          f"got {steps}")
