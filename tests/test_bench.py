@@ -31,6 +31,7 @@ from toolanalogy_reasoner.bench import (
     seed_disagreement,
     top_n_accuracy,
 )
+from toolanalogy_reasoner.benchmark import ablation, ours, report
 from toolanalogy_reasoner.cli import main
 from toolanalogy_reasoner.discovery import CausalModel, FeatureRecord
 
@@ -50,7 +51,7 @@ def test_top_n_accuracy_is_undefined_without_suitable_objects():
 
 def test_the_spread_over_seeds_is_the_population_std_as_in_the_paper():
     # The paper's pull row for Ours, 90 +- 20 %, is eight seeds at 100 % and two at 50 %.
-    mean, std = bench._mean_std([1.0] * 8 + [0.5] * 2)
+    mean, std = bench.mean_std([1.0] * 8 + [0.5] * 2)
     assert (mean, std) == (pytest.approx(0.9), pytest.approx(0.2))
 
 
@@ -145,7 +146,7 @@ def _objects():
 
 
 def test_the_ablation_summary_separates_inferred_and_measured_values():
-    summary = bench._ablation_summary(_objects(), _model())
+    summary = ablation.ablation_summary(_objects(), _model())
     assert summary["n_classified"] == 2
     assert summary["suitable_share"] == 0.5 and summary["observed_suitable_share"] == 0.5
     assert summary["success_share"] == pytest.approx(3 / 8)
@@ -195,13 +196,13 @@ def test_generated_objects_are_drawn_once_and_replayed_from_the_cache(tmp_path):
     model = CausalModel("pull", "hockey_stick", "offline", (length, blade))
     config = BenchConfig(tasks=("pull",), store=str(tmp_path / "sweeps.sqlite"))
     names = ["shaft_length", "blade_width"]
-    tools, draws, _refused, cached = bench._generated_objects("pull", model, table, names,
+    tools, draws, _refused, cached = ablation.generated_objects("pull", model, table, names,
                                                               source, 4, config)
     assert not cached and len(tools) == 4 and len({t.content_hash for t in tools}) == 4
     # Even draws keep the causal slider inside its working range, odd ones put it outside.
     inside = [-0.4 <= d["shaft_length"] <= 0.5 for d in draws]
     assert inside == [True, False, True, False]
-    again, draws2, _r, cached = bench._generated_objects("pull", model, table, names, source,
+    again, draws2, _r, cached = ablation.generated_objects("pull", model, table, names, source,
                                                          3, config)
     assert cached and draws2 == draws[:3]
     assert [t.content_hash for t in again] == [t.content_hash for t in tools[:3]]
@@ -275,7 +276,7 @@ def test_ours_ranks_with_the_shared_rule_of_toolanalogy_select():
     reports = [{"name": "b", "suitable": False, "score": 0.9},
                {"name": "a", "suitable": True, "score": 0.1},
                {"name": "c", "suitable": True, "score": float("inf")}]
-    assert bench._rank_reports(reports) == ["c", "a", "b"]
+    assert ours.rank_reports(reports) == ["c", "a", "b"]
 
 
 def test_quick_shrinks_the_counts_and_keeps_explicit_overrides():
@@ -298,7 +299,7 @@ def test_checks_name_the_baselines_ours_loses_to_and_a_gt_object_below_ours():
             "magic": {"status": "ok", "top_n_accuracy": 0.25},
             "vlm_rgb": {"status": "not run", "top_n_accuracy": None},
             "gt_object": {"status": "ok", "top_n_accuracy": 0.4, "privileged": True}}
-    text = bench._checks(rows)
+    text = report.checks(rows)
     assert "beats magic" in text and "**below** visual_stand_in" in text
     assert "**above** GT-object" in text and "vlm_rgb" not in text
 

@@ -89,6 +89,8 @@ class ObjectTruth:
         n_unstable: Rollouts whose simulation went unstable (counted as failures).
         metrics: Mean over seeds of every numeric or boolean rollout metric (booleans give
             the fraction of seeds where they held), to explain an outcome.
+        seconds: Wall time of the object's rollouts [s], summed over its seeds (not written
+            to the JSON: it is the machine's, not the object's).
     """
 
     name: str
@@ -97,6 +99,7 @@ class ObjectTruth:
     successes: tuple[bool, ...]
     n_unstable: int
     metrics: Mapping[str, float]
+    seconds: float = 0.0
 
     @property
     def n(self) -> int:
@@ -321,6 +324,7 @@ def ground_truth(
             successes=tuple(bool(r.success) for r in rows),
             n_unstable=sum(bool(r.unstable) for r in rows),
             metrics=_mean_metrics([r.metrics for r in rows]),
+            seconds=float(sum((r.wall_time or 0.0) for r in rows)),
         )
     return GroundTruth(
         task=name,

@@ -24,13 +24,16 @@ import abc
 import dataclasses
 import math
 import time
-from collections.abc import Callable, Mapping, Sequence
+import traceback
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any, ClassVar
 
 import numpy as np
+from tqdm.auto import tqdm
 
 from toolanalogy_envs import make_tool
 from toolanalogy_reasoner.errors import BaselineError, ReasonerError
+from toolanalogy_reasoner.jsonable import jsonable
 from toolanalogy_reasoner.tasks import TaskSpec, lookup_task
 
 __all__ = [
@@ -40,8 +43,10 @@ __all__ = [
     "BaselineError",
     "BaselineUnavailable",
     "Ranking",
+    "SeedRankings",
     "baseline_task",
     "jsonable",
+    "ranking_details",
     "resolve_candidates",
 ]
 
@@ -61,21 +66,6 @@ class BaselineUnavailable(ReasonerError, RuntimeError):
     def __init__(self, message: str, label: str = "") -> None:
         super().__init__(message)
         self.label = label
-
-
-def jsonable(value: Any) -> Any:
-    """``value`` with numpy arrays and scalars turned into lists and Python numbers."""
-    if isinstance(value, Mapping):
-        return {str(k): jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return jsonable(dataclasses.asdict(value))
-    return value
 
 
 @dataclasses.dataclass(frozen=True)
@@ -185,6 +175,35 @@ class Ranking:
                          "details": dict(self.details)})
 
 
+@dataclasses.dataclass(frozen=True)
+class SeedRankings:
+    """A method's rankings of one task's candidates on several placement seeds.
+
+    Attributes:
+        rankings: One ranking per seed, in seed order; a ``"not run"`` ranking ends it early.
+        seconds_per_object: Classification time per object [s]: the method's own measure, or
+            each ranking's time divided by the number of candidates (empty when not run).
+        details: What the benchmark records beside the rows (JSON-ready): the orders and
+            scores per seed, or why the method stopped.
+    """
+
+    rankings: tuple[Ranking, ...]
+    seconds_per_object: tuple[float, ...] = ()
+    details: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        """Every seed was ranked."""
+        return bool(self.rankings) and self.rankings[-1].ok
+
+
+def ranking_details(rankings: Sequence[Ranking]) -> dict[str, Any]:
+    """The benchmark's record of ``"ok"`` rankings: orders and scores per seed, the reason."""
+    return {"orders": [list(r.order) for r in rankings],
+            "scores": [dict(r.scores) for r in rankings],
+            "reason": rankings[0].reason}
+
+
 # ----------------------------------------------------------------------------- inputs
 def baseline_task(task: str) -> TaskSpec:
     """The spec of a task name (``"pull"``) or env id (``"ToolPull-v0"``), as baselines look it up.
@@ -279,6 +298,43 @@ class Baseline(abc.ABC):
             raise BaselineError(f"{type(self).__name__} scored {sorted(result.scores)} but the "
                                 f"candidates are {sorted(names)}")
         return dataclasses.replace(result, seconds=time.perf_counter() - started)
+
+    def rank_seeds(self, task: str, candidates: Sequence[Any], source: Any, *,
+                   seeds: Iterable[int], progress: bool = False) -> SeedRankings:
+        """Rank ``candidates`` on every placement seed (the benchmark's one ranking loop).
+
+        Stops at the first seed where the method cannot run (the last ranking is then
+        ``"not run"``, its reason naming the seed) or raises (the reason names the exception;
+        ``details["traceback"]`` holds it). A method that ranks all seeds at once, or whose
+        ranking does not depend on the seed, overrides this.
+
+        Args:
+            task: Task name or env id.
+            candidates: The objects to rank (see :meth:`rank`).
+            source: The task's source tool.
+            seeds: The placement seeds, in order.
+            progress: Show a progress bar over the seeds.
+        """
+        rankings: list[Ranking] = []
+        for index, seed in enumerate(tqdm(list(seeds), desc=f"{self.method} {task}",
+                                          unit="seed", disable=not progress,
+                                          dynamic_ncols=True)):
+            try:
+                ranking = self.rank(task, candidates, source, seed=seed)
+            except Exception as exc:  # noqa: BLE001 - a broken method is a "not run" row
+                failed = Ranking.not_run(self.method, f"failed at seed {seed}: "
+                                         f"{type(exc).__name__}: {exc}")
+                return SeedRankings((*rankings, failed),
+                                    details={"traceback": traceback.format_exc()})
+            if not ranking.ok:  # e.g. no endpoint, or one that stopped answering
+                if index:
+                    ranking = dataclasses.replace(
+                        ranking, reason=f"stopped at seed {seed}: {ranking.reason}")
+                return SeedRankings((*rankings, ranking))
+            rankings.append(ranking)
+        n = len(candidates)
+        return SeedRankings(tuple(rankings), tuple(r.seconds / n for r in rankings),
+                            ranking_details(rankings))
 
     @abc.abstractmethod
     def _rank(self, task: str, candidates: list[Any], source: Any, *, seed: int) -> Ranking:

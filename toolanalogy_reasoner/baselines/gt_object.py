@@ -19,11 +19,17 @@ baselines of the paper's table.
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
 from toolanalogy_envs.objects import make_tool, tool_names
-from toolanalogy_reasoner.baselines.base import Baseline, BaselineError, Ranking
+from toolanalogy_reasoner.baselines.base import (
+    Baseline,
+    BaselineError,
+    Ranking,
+    SeedRankings,
+    ranking_details,
+)
 from toolanalogy_reasoner.ground_truth import DEFAULT_STORE, ground_truth
 from toolanalogy_reasoner.sweeps import grid, run_sweep
 from toolanalogy_reasoner.tasks import lookup_task
@@ -80,6 +86,7 @@ class GTObjectBaseline(Baseline):
         store = self._store()
         rates: dict[str, float] = {}
         per_seed: dict[str, list[bool]] = {}
+        seconds: dict[str, float] = {}
         n_run = n_skipped = 0
         if in_library:
             gt = ground_truth(task, seeds=list(self.seeds), objects=[t.name for t in in_library],
@@ -88,6 +95,7 @@ class GTObjectBaseline(Baseline):
             for name, truth in gt.objects.items():
                 rates[name] = truth.success_rate
                 per_seed[name] = list(truth.successes)
+                seconds[name] = truth.seconds
             n_run, n_skipped = gt.n_run, gt.n_skipped
         if others:
             jobs = grid([lookup_task(task).env_id], others, seeds=list(self.seeds))
@@ -103,6 +111,7 @@ class GTObjectBaseline(Baseline):
                     raise BaselineError(f"the sweep returned no rollout of {tool.name!r}")
                 per_seed[tool.name] = [bool(r.success) for r in mine]
                 rates[tool.name] = sum(per_seed[tool.name]) / len(mine)
+                seconds[tool.name] = float(sum((r.wall_time or 0.0) for r in mine))
             n_run += result.n_run
             n_skipped += result.n_skipped
         seed_text = (f"seeds {self.seeds[0]}-{self.seeds[-1]}" if len(self.seeds) > 1
@@ -111,5 +120,22 @@ class GTObjectBaseline(Baseline):
                  f"over {len(self.seeds)} {seed_text})")
         details = {"privileged": True, "seeds": list(self.seeds), "successes": per_seed,
                    "rollouts_run": n_run, "rollouts_from_store": n_skipped,
-                   "store": str(getattr(store, "path", store))}
+                   "store": str(getattr(store, "path", store)), "simulation_seconds": seconds}
         return Ranking.from_scores(self.method, rates, label=label, details=details)
+
+    def rank_seeds(self, task: str, candidates: Sequence[Any], source: Any, *,
+                   seeds: Iterable[int], progress: bool = False) -> SeedRankings:
+        """Rank once and score that ranking on every seed (the score ignores the seed).
+
+        The time per object is the simulation time of its rollouts, summed over its seeds.
+        """
+        seeds = list(seeds)
+        once = super().rank_seeds(task, candidates, source, seeds=seeds[:1], progress=progress)
+        if not once.ok:
+            return once
+        ranking = once.rankings[0]
+        simulated = ranking.details["simulation_seconds"]
+        names = [c if isinstance(c, str) else c.name for c in candidates]
+        rankings = (ranking,) * len(seeds)
+        return SeedRankings(rankings, tuple(simulated[n] for n in names),
+                            ranking_details(rankings))

@@ -38,15 +38,19 @@ import os
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+import contourpy
 import numpy as np
+from scipy.ndimage import affine_transform, binary_dilation, gaussian_filter, gaussian_filter1d
 
 from toolanalogy_reasoner.baselines.base import (
     Baseline,
     BaselineError,
     BaselineUnavailable,
     Ranking,
-    jsonable,
 )
+from toolanalogy_reasoner.baselines.dino import feature_extractor
+from toolanalogy_reasoner.baselines.render import render_tool_views, tool_footprint
+from toolanalogy_reasoner.jsonable import jsonable
 
 __all__ = [
     "KeypointTransfer",
@@ -169,8 +173,6 @@ def warp_view(view: TopView, shape: tuple[int, int], angle_deg: float, mirrored:
         ``(rgb (h, w, 3) uint8, mask (h, w) bool, A (2, 2))``; a pixel p of ``view`` lands at
         ``A @ (p - centroid) + target_center``.
     """
-    from scipy.ndimage import affine_transform
-
     a = _rotation(angle_deg, mirrored)
     inv = np.linalg.inv(a)
     swap = np.array([[0.0, 1.0], [1.0, 0.0]])
@@ -190,9 +192,6 @@ def _outline(mask: np.ndarray) -> np.ndarray:
     """The longest closed outline of a mask, resampled every pixel, counter-clockwise in (u, v)
     (positive shoelace area), as (n, 2) (u, v) points. The mask is blurred a little (0.7 px per
     224 px) first, so the outline is sub-pixel and not a staircase."""
-    import contourpy
-    from scipy.ndimage import gaussian_filter
-
     z = np.pad(np.asarray(mask, dtype=np.float64), 4)
     z = gaussian_filter(z, 0.7 * mask.shape[0] / 224)
     lines = contourpy.contour_generator(z=z, line_type=contourpy.LineType.Separate).lines(0.5)
@@ -224,8 +223,6 @@ def contour_curvature(mask: np.ndarray, *, sigma: float | None = None
         (dimensionless, so it does not depend on the image scale), positive where the outline
         is convex, negative in concave bends (orientation- and mirror-independent).
     """
-    from scipy.ndimage import gaussian_filter1d
-
     sigma = float(sigma) if sigma is not None else max(1.5, 3.0 * mask.shape[0] / 224)
     pts = _outline(mask)
     u = gaussian_filter1d(pts[:, 0], sigma, mode="wrap")
@@ -284,8 +281,6 @@ def _disk(radius: float) -> np.ndarray | None:
 def _dilate(mask: np.ndarray, disk: np.ndarray | None) -> np.ndarray:
     if disk is None:
         return mask
-    from scipy.ndimage import binary_dilation
-
     return binary_dilation(mask, structure=disk)
 
 
@@ -449,15 +444,11 @@ class MagicBaseline(Baseline):
     def features(self) -> Any:
         """The patch-feature extractor (loaded once)."""
         if self._features is None:
-            from toolanalogy_reasoner.baselines.dino import feature_extractor
-
             self._features, self._note = feature_extractor(self.model,
                                                            allow_stand_in=self.allow_stand_in)
         return self._features
 
     def _rank(self, task: str, candidates: list[Any], source: Any, *, seed: int) -> Ranking:
-        from toolanalogy_reasoner.baselines.render import render_tool_views, tool_footprint
-
         if task == "reach" and not self.run_on_reach:
             raise BaselineUnavailable(
                 "keypoint matching is not applicable to the reaching task: the stepping skill "

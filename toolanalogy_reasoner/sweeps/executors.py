@@ -38,9 +38,10 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+import trimesh
 
 from toolanalogy_reasoner.errors import ExecutorError, MissingDependencyError, SweepError
-from toolanalogy_reasoner.sweeps.store import _jsonable
+from toolanalogy_reasoner.jsonable import jsonable
 
 __all__ = [
     "Executor",
@@ -115,7 +116,8 @@ class WorkerContext:
     Attributes:
         rollout_fn: ``rollout_fn(task, tool, *, seed, mass) -> result``, where the result has
             (or maps) ``success``, ``unstable`` and ``metrics`` and optionally ``sim_time``.
-            Must be a module-level function so that worker processes can import it.
+            Must be a module-level function, or an instance of a module-level class, so that
+            worker processes can load it (the benchmark sends its observation jobs this way).
         tools: ``{tool.content_hash: tool}`` for every tool of the sweep.
     """
 
@@ -147,7 +149,7 @@ def _read_result(result: Any) -> tuple[bool, bool, float | None, dict[str, Any]]
         bool(success),
         bool(unstable),
         None if sim_time is None else float(sim_time),
-        _jsonable(metrics),
+        jsonable(metrics, strict=True),
     )
 
 
@@ -193,8 +195,6 @@ def _failed(spec: JobSpec, message: str) -> JobOutcome:
 
 
 def _rebuild_mesh(vertices: Any, faces: Any, metadata: dict) -> Any:
-    import trimesh
-
     return trimesh.Trimesh(vertices=vertices, faces=faces, metadata=metadata, process=False)
 
 
@@ -207,8 +207,6 @@ def _reduce_mesh(mesh: Any) -> tuple:
 
 def _pickle_context(context: WorkerContext) -> bytes:
     """Pickle the context once in the parent, with an error that says what to fix."""
-    import trimesh
-
     buffer = io.BytesIO()
     pickler = pickle.Pickler(buffer, protocol=pickle.HIGHEST_PROTOCOL)
     pickler.dispatch_table = copyreg.dispatch_table | {trimesh.Trimesh: _reduce_mesh}
@@ -448,7 +446,7 @@ class LocalProcessExecutor(Executor):
 
 # -- Ray -----------------------------------------------------------------------------------
 def _import_ray() -> Any:
-    try:
+    try:  # Ray is the optional distributed extra: imported only when a RayExecutor is made
         import ray
     except ImportError as exc:
         raise MissingDependencyError(

@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from toolanalogy_reasoner.errors import StoreError, SweepError
+from toolanalogy_reasoner.jsonable import jsonable
 
 __all__ = [
     "ROLLOUT_SCHEMA_VERSION",
@@ -130,28 +131,9 @@ def result_key(task: str, tool_hash: str, mass: float, seed: int, code_version: 
     return hashlib.sha256(payload.encode("utf-8")).hexdigest()
 
 
-def _jsonable(value: Any) -> Any:
-    """Convert numpy scalars and arrays, tuples and nested containers to JSON types."""
-    if isinstance(value, Mapping):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
-    if isinstance(value, np.bool_):
-        return bool(value)
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, np.floating):
-        return float(value)
-    if value is None or isinstance(value, (bool, int, float, str)):
-        return value
-    raise TypeError(f"{type(value).__name__} value {value!r} is not JSON-serialisable")
-
-
 def _dump_metrics(metrics: Mapping[str, Any]) -> str:
     try:
-        return json.dumps(_jsonable(metrics), sort_keys=True, separators=(",", ":"))
+        return json.dumps(jsonable(metrics, strict=True), sort_keys=True, separators=(",", ":"))
     except TypeError as exc:
         raise StoreError(
             f"rollout metrics cannot be stored: {exc}; make the rollout return metrics of "
