@@ -15,10 +15,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import pathlib
 import sys
 from collections.abc import Sequence
 
 __all__ = ["main"]
+
+# The subcommands import the packages they use inside their functions: importing the envs loads
+# MuJoCo and the robots, and ``toolanalogy --help`` (or a typo) should answer at once.
 
 
 def _cmd_rollout(args: argparse.Namespace) -> int:
@@ -80,8 +84,6 @@ def _cmd_tools(args: argparse.Namespace) -> int:
 
 
 def _cmd_gt(args: argparse.Namespace) -> int:
-    import pathlib
-
     from toolanalogy_reasoner.ground_truth import DEFAULT_STORE, ground_truth, save_ground_truth
     from toolanalogy_reasoner.sweeps import executor_for
 
@@ -102,8 +104,6 @@ def _cmd_gt(args: argparse.Namespace) -> int:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
-    import pathlib
-
     from toolanalogy_reasoner.pipeline import model_summary, train
 
     out = pathlib.Path(args.out)
@@ -215,15 +215,8 @@ def _add_sweep_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="toolanalogy",
-        description="ToolAnalogy Gym: creative robot tool use by counterfactual reasoning, "
-        "in MuJoCo.",
-        epilog="Offline use: export MENAGERIE_ROOT=/path/to/menagerie so robots load from disk.",
-    )
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-
+def _add_rollout(sub: argparse._SubParsersAction) -> None:
+    """`toolanalogy rollout`: its options."""
     p = sub.add_parser(
         "rollout",
         help="run a task's skill with a tool on several seeds",
@@ -243,6 +236,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
     p.set_defaults(func=_cmd_rollout)
 
+
+def _add_tools(sub: argparse._SubParsersAction) -> None:
+    """`toolanalogy tools`: its options."""
     p = sub.add_parser(
         "tools",
         help="list built-in tools",
@@ -257,6 +253,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=_cmd_tools)
 
+
+def _add_gt(sub: argparse._SubParsersAction) -> None:
+    """`toolanalogy gt`: its options."""
     p = sub.add_parser(
         "gt",
         help="ground truth by simulation for a task's library objects",
@@ -275,6 +274,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="only these library objects (default: all of the task)")
     _add_sweep_options(p)
     p.set_defaults(func=_cmd_gt)
+
+
+def _add_train(sub: argparse._SubParsersAction) -> None:
+    """`toolanalogy train`: its options."""
     p = sub.add_parser(
         "train",
         help="discover a task's causal features and write a causal model file",
@@ -303,6 +306,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_sweep_options(p)
     p.set_defaults(func=_cmd_train)
 
+
+def _add_select(sub: argparse._SubParsersAction) -> None:
+    """`toolanalogy select`: its options."""
     p = sub.add_parser(
         "select",
         help="classify a task's candidate objects with a causal model and rank them",
@@ -336,6 +342,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--full", action="store_true", help="with --json: add every detail")
     p.set_defaults(func=_cmd_select)
 
+
+def _add_bench(sub: argparse._SubParsersAction) -> None:
+    """`toolanalogy bench`: its options."""
     p = sub.add_parser(
         "bench",
         help="benchmark every method against the simulated ground truth (the paper's Table 1)",
@@ -381,6 +390,22 @@ def build_parser() -> argparse.ArgumentParser:
                    help="only rebuild DIR/results.md and the plots from DIR's JSON files")
     _add_sweep_options(p)
     p.set_defaults(func=_cmd_bench)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="toolanalogy",
+        description="ToolAnalogy Gym: creative robot tool use by counterfactual reasoning, "
+        "in MuJoCo.",
+        epilog="Offline use: export MENAGERIE_ROOT=/path/to/menagerie so robots load from disk.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    _add_rollout(sub)
+    _add_tools(sub)
+    _add_gt(sub)
+    _add_train(sub)
+    _add_select(sub)
+    _add_bench(sub)
     return parser
 
 

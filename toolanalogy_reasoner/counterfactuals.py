@@ -44,7 +44,9 @@ from typing import Any
 
 import numpy as np
 
+from toolanalogy_reasoner.editing import EditError, edit, feature_from_request, features_for
 from toolanalogy_reasoner.errors import ReasonerError
+from toolanalogy_reasoner.suggest.base import resolve_tool
 
 __all__ = [
     "DEFAULT_N_VALUES",
@@ -263,8 +265,6 @@ def make_counterfactual(source_tool: Any, sliders: Mapping[Any, float], *,
     Raises:
         EditError: The editor cannot realise the setting, or a value lands off target.
     """
-    from toolanalogy_reasoner.editing import EditError, edit
-
     items = {features[n]: float(s) for n, s in sliders.items()}
     tool = edit(source_tool, items)
     measured = {}
@@ -288,8 +288,6 @@ def make_counterfactual(source_tool: Any, sliders: Mapping[Any, float], *,
 def _feature_for_request(tool: Any, name: str, request: Any,
                          table: Mapping[str, Any]) -> Any:
     """The editor's feature for one suggested name (and its request, if any)."""
-    from toolanalogy_reasoner.editing import EditError, feature_from_request
-
     if request is not None:
         if getattr(request, "editable", None) is False:
             raise EditError(request.problem or "the editor refused the request")
@@ -330,9 +328,6 @@ def generate_counterfactuals(
         CounterfactualError: Bad ``n_values`` or ``sliders``, or a feature name that was not
             suggested.
     """
-    from toolanalogy_reasoner.editing import EditError, features_for
-    from toolanalogy_reasoner.suggest.base import resolve_tool
-
     start = time.perf_counter()
     tool = resolve_tool(source_tool, task or suggestion.task)
     if sliders is None:

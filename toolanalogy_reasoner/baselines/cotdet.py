@@ -30,6 +30,13 @@ from toolanalogy_reasoner.baselines.base import (
     Ranking,
 )
 from toolanalogy_reasoner.baselines.vlm_rank import default_images, normalise_name
+from toolanalogy_reasoner.suggest.prompts import TASK_PROMPTS
+from toolanalogy_reasoner.vlm import (
+    EndpointNotConfiguredError,
+    VLMClient,
+    VLMError,
+    chat_messages,
+)
 
 __all__ = ["COTDET_SCHEMA", "CoTDetBaseline", "SYSTEM_PROMPT", "confidence_problems",
            "cotdet_prompt", "parse_confidences"]
@@ -57,8 +64,6 @@ COTDET_SCHEMA: dict[str, Any] = {
 
 def cotdet_prompt(task: str, names: Sequence[str]) -> str:
     """The chain-of-thought affordance question for a canonical task name."""
-    from toolanalogy_reasoner.suggest.prompts import TASK_PROMPTS
-
     tp = TASK_PROMPTS[task]
     listed = "\n".join(f"- {n}" for n in names)
     return "\n\n".join([
@@ -137,13 +142,6 @@ class CoTDetBaseline(Baseline):
         self._environ = environ
 
     def _rank(self, task: str, candidates: list[Any], source: Any, *, seed: int) -> Ranking:
-        from toolanalogy_reasoner.vlm import (
-            EndpointNotConfiguredError,
-            VLMClient,
-            VLMError,
-            chat_messages,
-        )
-
         client = self._client
         if client is None:
             try:

@@ -27,6 +27,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+from scipy.ndimage import uniform_filter
 
 from toolanalogy_reasoner.baselines.base import (
     Baseline,
@@ -34,6 +35,7 @@ from toolanalogy_reasoner.baselines.base import (
     BaselineUnavailable,
     Ranking,
 )
+from toolanalogy_reasoner.baselines.render import render_tool_views
 
 __all__ = [
     "DEFAULT_MODELS",
@@ -118,7 +120,7 @@ class DinoBackbone:
             WeightsNotFoundError: ``transformers`` is missing, or the files are not there, or
                 they hold a model that is not DINOv2/DINOv3.
         """
-        try:
+        try:  # torch and transformers are the optional vision extra: imported only here
             import torch  # noqa: F401
             from transformers import AutoConfig, AutoModel
         except ImportError as exc:
@@ -147,7 +149,7 @@ class DinoBackbone:
 
     # ------------------------------------------------------------------ forward
     def _pixels(self, images: Sequence[np.ndarray]) -> Any:
-        import torch
+        import torch  # the optional vision extra (see load)
 
         batch = np.stack([np.asarray(im, dtype=np.float32)[..., :3] / 255.0 for im in images])
         batch = (batch - _MEAN) / _STD
@@ -166,7 +168,7 @@ class DinoBackbone:
         Args:
             images: (h, w, 3) uint8 images, all the same size.
         """
-        import torch
+        import torch  # the optional vision extra (see load)
 
         pixels = self._pixels(images)
         with torch.no_grad():
@@ -316,8 +318,6 @@ class StandInDescriptor:
     def point_features(self, image: np.ndarray, mask: np.ndarray,
                        points: np.ndarray) -> np.ndarray:
         """Unit local descriptors (m, 72) at pixels ``points`` (m, 2) (u, v)."""
-        from scipy.ndimage import uniform_filter
-
         h = image.shape[0]
         window = max(6, round(self.window * h / 224))
         block = max(1, window // 6)
@@ -402,8 +402,6 @@ class DinoBaseline(Baseline):
         return self._backbone
 
     def _rank(self, task: str, candidates: list[Any], source: Any, *, seed: int) -> Ranking:
-        from toolanalogy_reasoner.baselines.render import render_tool_views
-
         backbone = self.backbone()
         tools = [source, *candidates]
         renders = [render_tool_views(task, t, seed=seed, views=self.views, size=self.size)

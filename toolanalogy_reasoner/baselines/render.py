@@ -28,6 +28,13 @@ from typing import Any
 import numpy as np
 
 import toolanalogy_envs  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
+
+# isort: split
+import gymnasium as gym
+import mujoco
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
 from toolanalogy_reasoner.baselines.base import BaselineError, baseline_task
 from toolanalogy_reasoner.errors import ReasonerError
 
@@ -205,8 +212,6 @@ def tool_footprint(tool: Any, position: np.ndarray, rotation: np.ndarray) -> dic
 
 # ----------------------------------------------------------------------------- rendering
 def _make_env(env_id: str, tool: Any, *, seed: int, size: int, visual: bool) -> Any:
-    import gymnasium as gym
-
     try:
         env = gym.make(env_id, tool=tool, visual_meshes=visual, width=size,
                        height=size).unwrapped
@@ -220,8 +225,6 @@ def _make_env(env_id: str, tool: Any, *, seed: int, size: int, visual: bool) -> 
 
 
 def _renderer(model: Any, height: int, width: int) -> Any:
-    import mujoco
-
     try:
         return mujoco.Renderer(model, height, width)
     except Exception as exc:  # no GL platform: say how to get one
@@ -231,8 +234,6 @@ def _renderer(model: Any, height: int, width: int) -> Any:
 
 
 def _plain_flags(scene: Any) -> None:
-    import mujoco
-
     scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
     scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
     scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
@@ -240,8 +241,6 @@ def _plain_flags(scene: Any) -> None:
 
 def _isolate(scene: Any, keep_geoms: set[int]) -> None:
     """Move every scene geom that is not one of ``keep_geoms`` far out of view."""
-    import mujoco
-
     for i in range(scene.ngeom):
         geom = scene.geoms[i]
         if not (geom.objtype == mujoco.mjtObj.mjOBJ_GEOM and geom.objid in keep_geoms):
@@ -249,8 +248,6 @@ def _isolate(scene: Any, keep_geoms: set[int]) -> None:
 
 
 def _free_camera(center: np.ndarray, elevation: float, azimuth: float, distance: float) -> Any:
-    import mujoco
-
     cam = mujoco.MjvCamera()
     cam.type = mujoco.mjtCamera.mjCAMERA_FREE
     cam.lookat[:] = center
@@ -261,8 +258,6 @@ def _free_camera(center: np.ndarray, elevation: float, azimuth: float, distance:
 
 
 def _camera_model(scene: Any, fovy_deg: float, width: int, height: int) -> PinholeCamera:
-    import mujoco
-
     # Each eye sits half the inter-pupillary distance to the side; a mono render uses their mean.
     gl = mujoco.mjv_averageCamera(scene.camera[0], scene.camera[1])
     forward = np.array(gl.forward, dtype=np.float64)
@@ -276,8 +271,6 @@ def _camera_model(scene: Any, fovy_deg: float, width: int, height: int) -> Pinho
 
 
 def _render_views(env: Any, views: Sequence[str], size: int, span: float | None) -> dict:
-    import mujoco
-
     position, rotation = env.tool_pose()
     foot = tool_footprint(env.tool, position, rotation)
     fovy = float(env.model.vis.global_.fovy)
@@ -449,9 +442,6 @@ def lineup_image(images: Mapping[str, np.ndarray], *, title: str | None = None,
     """
     if not images:
         raise BaselineError("lineup_image needs at least one image")
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
     n = len(images)
     cols = int(columns or math.ceil(math.sqrt(n)))
     rows = int(math.ceil(n / cols))

@@ -53,6 +53,19 @@ from toolanalogy_reasoner.baselines.base import (
     BaselineUnavailable,
     Ranking,
 )
+from toolanalogy_reasoner.baselines.render import (
+    lineup_image,
+    render_task_image,
+    render_tool_views,
+)
+from toolanalogy_reasoner.suggest.prompts import TASK_PROMPTS
+from toolanalogy_reasoner.vlm import (
+    EndpointNotConfiguredError,
+    VLMClient,
+    VLMError,
+    chat_messages,
+    encode_png,
+)
 
 __all__ = [
     "AGGREGATE_SYSTEM_PROMPT",
@@ -232,8 +245,6 @@ def user_prompt(task: str, names: Sequence[str], *, source_name: str,
         source_name: The source tool's name.
         geometry: t-OBJ geometry lines, the source's first; None for the RGB-only variant.
     """
-    from toolanalogy_reasoner.suggest.prompts import TASK_PROMPTS
-
     tp = TASK_PROMPTS[task]
     noun = "object" if tp.kind == "tool" else "platform"
     keypoints = "; ".join(f"{k}: {v}" for k, v in tp.keypoints.items())
@@ -278,13 +289,6 @@ def default_images(task: str, candidates: Sequence[Any], source: Any, seed: int,
     Returns:
         ``{"task_png": bytes, "lineup_png": bytes, "poses": {name: (position, rotation)}}``.
     """
-    from toolanalogy_reasoner.baselines.render import (
-        lineup_image,
-        render_task_image,
-        render_tool_views,
-    )
-    from toolanalogy_reasoner.vlm import encode_png
-
     scene = render_task_image(task, source, seed=seed, width=2 * size, height=int(1.5 * size))
     views = {t.name: render_tool_views(task, t, seed=seed, views=("oblique",),
                                        size=size)["oblique"] for t in [source, *candidates]}
@@ -340,8 +344,6 @@ class VLMRankBaseline(Baseline):
     def client(self) -> Any:
         """The VLM client; raises :class:`BaselineUnavailable` when no endpoint is set."""
         if self._client is None:
-            from toolanalogy_reasoner.vlm import EndpointNotConfiguredError, VLMClient
-
             try:
                 self._client = VLMClient.from_env(self._environ)
             except EndpointNotConfiguredError as exc:
@@ -354,8 +356,6 @@ class VLMRankBaseline(Baseline):
                 f"{self.aggregation} aggregation)")
 
     def _rank(self, task: str, candidates: list[Any], source: Any, *, seed: int) -> Ranking:
-        from toolanalogy_reasoner.vlm import VLMError, chat_messages
-
         client = self.client()
         model = str(getattr(client, "model", "model"))
         names = [t.name for t in candidates]

@@ -36,6 +36,7 @@ from toolanalogy_reasoner.discovery.stats import (
 
 def plot_sensitivity(*args, **kwargs):  # type: ignore[no-untyped-def]
     """See :func:`toolanalogy_reasoner.discovery.plot.plot_sensitivity` (lazy import)."""
+    # matplotlib loads on the first plot, so reading or checking a model file stays cheap.
     from toolanalogy_reasoner.discovery.plot import plot_sensitivity as _plot
 
     return _plot(*args, **kwargs)

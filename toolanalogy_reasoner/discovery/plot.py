@@ -16,6 +16,8 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 
 from toolanalogy_reasoner.discovery.stats import CausalTest, DiscoveryError, SuccessCurve
 
@@ -60,9 +62,6 @@ def plot_sensitivity(
     Returns:
         The path written.
     """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
     items = list(curves.values()) if isinstance(curves, Mapping) else list(curves)
     if not items:
         raise DiscoveryError("nothing to plot: no success-rate curves given")

@@ -18,6 +18,7 @@ from collections.abc import Iterable, Mapping, Sequence
 import numpy as np
 import trimesh
 
+from toolanalogy_envs.objects import make_tool
 from toolanalogy_envs.tool import Tool
 from toolanalogy_reasoner.editing.features import (
     EditError,
@@ -215,8 +216,6 @@ def editability_report(
         if isinstance(request, Mapping) and request.get("tool") is not None:
             given = request["tool"]
             if isinstance(given, str):
-                from toolanalogy_envs.objects import make_tool
-
                 given = make_tool(given)
             if not isinstance(given, Tool):
                 raise EditError(f"a request's 'tool' must be a Tool or a registered tool name, "

@@ -40,11 +40,14 @@ import numpy as np
 import scipy.sparse
 import scipy.sparse.csgraph
 import trimesh
-from scipy.spatial import cKDTree
+from scipy import ndimage
+from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 from toolanalogy_envs.assembly import Assembly, BowlShell, Box, Cylinder, Part
 from toolanalogy_envs.errors import ToolAnalogyError
+from toolanalogy_envs.objects import make_tool, tool_entries
 from toolanalogy_envs.tool import Tool
+from toolanalogy_reasoner.editing.features import matrix_to_rpy
 from toolanalogy_reasoner.errors import ReasonerError
 
 __all__ = [
@@ -456,8 +459,6 @@ def _columns(mesh: trimesh.Trimesh, config: SegmenterConfig) -> _Columns:
 
 def _hull_coverage(cols: _Columns) -> np.ndarray:
     """Per level: solid cells over the cells inside the convex hull (in plan) of the solid."""
-    from scipy.spatial import ConvexHull, QhullError
-
     out = np.zeros(len(cols.z))
     ij = np.argwhere(np.ones(cols.shape, dtype=bool))
     corners = np.array([[0, 0], [0, 1], [1, 0], [1, 1]])
@@ -495,8 +496,6 @@ def _level_kind(points: np.ndarray, cols: _Columns, z_lo: float, z_hi: float) ->
 
     Uses the surface samples in the band, which catch walls thinner than a grid cell.
     """
-    from scipy import ndimage
-
     band = points[(points[:, 2] >= z_lo) & (points[:, 2] < z_hi)]
     if len(band) < 4:
         return "air"
@@ -768,8 +767,6 @@ def _vec3(values) -> tuple[float, float, float]:
 
 
 def _rpy(rot: np.ndarray) -> tuple[float, float, float]:
-    from toolanalogy_reasoner.editing.features import matrix_to_rpy
-
     return matrix_to_rpy(rot)
 
 
@@ -941,6 +938,4 @@ def segmentation_accuracy(tools: Iterable[Tool], **kwargs) -> tuple[float, list[
 
 def library_tools(task: str | None = None) -> list[Tool]:
     """The object library's tools (role ``"library"``), optionally of one task."""
-    from toolanalogy_envs.objects import make_tool, tool_entries
-
     return [make_tool(e.name) for e in tool_entries(task=task, role="library")]

@@ -24,8 +24,10 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
+import toolanalogy_envs  # noqa: F401 - registers the envs
 from toolanalogy_reasoner.suggest import prompts
 from toolanalogy_reasoner.suggest.base import (
     CandidateFeature,
@@ -53,10 +55,6 @@ def render_task_image(task: str, tool: Any, *, seed: int = 0, width: int = 640,
         seed: Reset seed (placement randomisation).
         width, height: Image size [px].
     """
-    import gymnasium as gym
-
-    import toolanalogy_envs  # noqa: F401 - registers the envs
-
     env_id = suggest_task(task).env_id
     env = gym.make(env_id, tool=tool, render_mode="rgb_array", width=width, height=height)
     try:
