@@ -9,6 +9,11 @@ through the part tree: children stay attached and keypoints ride with their part
 * :func:`feature_from_request` turns a suggester's request into a feature, and
   :func:`editability_report` counts the requests the editor must refuse;
 * :func:`contact_gaps` checks that parts still touch their parents.
+
+Modules: :mod:`.grammar` (the operations and the shapes that take them), :mod:`.measure`
+(values read back from geometry), :mod:`.realise` (an operation on a part tree),
+:mod:`.features` (:class:`Feature` and the edit pipeline), :mod:`.programs` (the source tools'
+feature tables and request parsing), :mod:`.editor` (the entry points above).
 """
 
 from toolanalogy_reasoner.editing.editor import (

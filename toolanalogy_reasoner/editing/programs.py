@@ -2,7 +2,7 @@
 
 Each source tool has a :class:`ToolProgram`: its features (with the paper's names), each a
 :class:`FeatureSpec` naming the part, the operation and the documented physical range, plus
-the :class:`~toolanalogy_reasoner.editing.features.Constraints` its edits keep. The tables are
+the :class:`~toolanalogy_reasoner.editing.grammar.Constraints` its edits keep. The tables are
 plain data: when a source tool's parts or dimensions change, update one line here.
 
 A *request* (what a feature suggester proposes) is a mapping such as
@@ -53,17 +53,16 @@ import numpy as np
 
 from toolanalogy_envs.assembly import Capsule
 from toolanalogy_envs.tool import Tool
-from toolanalogy_reasoner.editing.features import (
+from toolanalogy_reasoner.editing.features import Feature
+from toolanalogy_reasoner.editing.grammar import (
     OPERATIONS,
     Constraints,
     EditError,
-    Feature,
-    _section_axes,
     check_operation,
-    measure_operation,
-    shell_com_range,
     supported_operations,
 )
+from toolanalogy_reasoner.editing.measure import _section_axes, measure_operation
+from toolanalogy_reasoner.editing.realise import shell_com_range
 
 __all__ = [
     "DEFAULT_RANGES",

@@ -84,7 +84,7 @@ _FALLBACK_UNITS: dict[str, str] = {
 def _editor_operations() -> dict[str, str]:
     """``{operation: unit}`` from the editor's grammar (the fallback copy if it is missing)."""
     try:
-        from toolanalogy_reasoner.editing.features import OPERATIONS
+        from toolanalogy_reasoner.editing.grammar import OPERATIONS
     except ImportError:
         return dict(_FALLBACK_UNITS)
     return {name: unit for name, (unit, _kind) in OPERATIONS.items()}
@@ -206,13 +206,13 @@ def editor_grammar(operations: Mapping[str, str] | None = None) -> str:
 def _supported(tool: Any, part: str) -> list[str] | None:
     """Operations the editor accepts on ``part`` of ``tool`` (None if there is no editor).
 
-    The shape's grammar rules (:func:`~toolanalogy_reasoner.editing.features.supported_operations`)
+    The shape's grammar rules (:func:`~toolanalogy_reasoner.editing.grammar.supported_operations`)
     filtered by the editor's own check on this tool (whole-tool extents need a part aligned
     with the tool axes, a centre-of-mass edit a single box). ``mass`` is left out: it
     applies to the whole tool (part null).
     """
     try:
-        from toolanalogy_reasoner.editing.features import (
+        from toolanalogy_reasoner.editing.grammar import (
             EditError,
             check_operation,
             supported_operations,
