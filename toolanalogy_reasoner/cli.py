@@ -17,7 +17,7 @@ import argparse
 import json
 import pathlib
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 __all__ = ["main"]
 
@@ -215,10 +215,22 @@ def _add_sweep_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
 
 
+_TASK_HELP = "task name (pull, scoop, reach) or env id"
+
+
+def _subcommand(sub: argparse._SubParsersAction, name: str,
+                func: Callable[[argparse.Namespace], int], *, help: str,
+                description: str) -> argparse.ArgumentParser:
+    """A subcommand's parser, run by ``func``."""
+    p = sub.add_parser(name, help=help, description=description)
+    p.set_defaults(func=func)
+    return p
+
+
 def _add_rollout(sub: argparse._SubParsersAction) -> None:
     """`toolanalogy rollout`: its options."""
-    p = sub.add_parser(
-        "rollout",
+    p = _subcommand(
+        sub, "rollout", _cmd_rollout,
         help="run a task's skill with a tool on several seeds",
         description="Run the task's keypoint skill with one tool on N seeds and "
         "print each seed's outcome (from the physics) and the success rate.",
@@ -234,13 +246,12 @@ def _add_rollout(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--first-seed", type=int, default=0, help="first seed (default 0)")
     p.add_argument("--mass", type=float, default=None, help="override the tool mass [kg]")
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
-    p.set_defaults(func=_cmd_rollout)
 
 
 def _add_tools(sub: argparse._SubParsersAction) -> None:
     """`toolanalogy tools`: its options."""
-    p = sub.add_parser(
-        "tools",
+    p = _subcommand(
+        sub, "tools", _cmd_tools,
         help="list built-in tools",
         description="List the registered tools with their role and tasks.",
     )
@@ -251,13 +262,12 @@ def _add_tools(sub: argparse._SubParsersAction) -> None:
         choices=["source", "variant", "library"],
         help="only tools of this role",
     )
-    p.set_defaults(func=_cmd_tools)
 
 
 def _add_gt(sub: argparse._SubParsersAction) -> None:
     """`toolanalogy gt`: its options."""
-    p = sub.add_parser(
-        "gt",
+    p = _subcommand(
+        sub, "gt", _cmd_gt,
         help="ground truth by simulation for a task's library objects",
         description="Run every library object of a task (true mesh, mass and keypoints) "
         "through the task's skill on N seeds with the resumable sweep runner, print each "
@@ -265,7 +275,7 @@ def _add_gt(sub: argparse._SubParsersAction) -> None:
         "DIR/gt_<task>.json and DIR/gt_<task>.md. Finished rollouts are kept in a SQLite "
         "store, so an interrupted run resumes and a rerun only runs what is missing.",
     )
-    p.add_argument("--task", required=True, help="task name (pull, scoop, reach) or env id")
+    p.add_argument("--task", required=True, help=_TASK_HELP)
     p.add_argument("--seeds", type=int, default=10, help="number of seeds (default 10)")
     p.add_argument("--first-seed", type=int, default=0, help="first seed (default 0)")
     p.add_argument("--out", default=None, metavar="DIR",
@@ -273,13 +283,12 @@ def _add_gt(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--objects", nargs="+", default=None, metavar="NAME",
                    help="only these library objects (default: all of the task)")
     _add_sweep_options(p)
-    p.set_defaults(func=_cmd_gt)
 
 
 def _add_train(sub: argparse._SubParsersAction) -> None:
     """`toolanalogy train`: its options."""
-    p = sub.add_parser(
-        "train",
+    p = _subcommand(
+        sub, "train", _cmd_train,
         help="discover a task's causal features and write a causal model file",
         description="Suggest features of the task's source tool, make 10 counterfactual "
         "edits per feature, run each on N seeds with the resumable sweep runner, test which "
@@ -288,7 +297,7 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
         "the model (JSON) and the sensitivity plot (<stem>_sensitivity.png) next to it. "
         "Finished rollouts are kept in the store, so a rerun only simulates what is missing.",
     )
-    p.add_argument("--task", required=True, help="task name (pull, scoop, reach) or env id")
+    p.add_argument("--task", required=True, help=_TASK_HELP)
     p.add_argument("--suggester", default="offline", choices=["offline", "vlm"],
                    help="feature suggester (default offline; vlm needs TOOLANALOGY_VLM_BASE_URL "
                    "and TOOLANALOGY_VLM_MODEL)")
@@ -304,13 +313,12 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, metavar="MODEL_JSON", help="model file to write")
     p.add_argument("--json", action="store_true", help="print the model as JSON")
     _add_sweep_options(p)
-    p.set_defaults(func=_cmd_train)
 
 
 def _add_select(sub: argparse._SubParsersAction) -> None:
     """`toolanalogy select`: its options."""
-    p = sub.add_parser(
-        "select",
+    p = _subcommand(
+        sub, "select", _cmd_select,
         help="classify a task's candidate objects with a causal model and rank them",
         description="Observe every library candidate of the task (one depth view; a mass "
         "from the joint torques of a lift), fit the source tool's causal sliders to its "
@@ -320,7 +328,7 @@ def _add_select(sub: argparse._SubParsersAction) -> None:
         "--execute runs the best candidate with its transferred keypoints and moves on to "
         "the next suitable one on failure.",
     )
-    p.add_argument("--task", required=True, help="task name (pull, scoop, reach) or env id")
+    p.add_argument("--task", required=True, help=_TASK_HELP)
     p.add_argument("--model", required=True, metavar="MODEL_JSON",
                    help="causal model file written by `toolanalogy train`")
     p.add_argument("--seed", type=int, default=0,
@@ -340,13 +348,12 @@ def _add_select(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true",
                    help="print [{name, suitable, score, explanation, inferred}] as JSON")
     p.add_argument("--full", action="store_true", help="with --json: add every detail")
-    p.set_defaults(func=_cmd_select)
 
 
 def _add_bench(sub: argparse._SubParsersAction) -> None:
     """`toolanalogy bench`: its options."""
-    p = sub.add_parser(
-        "bench",
+    p = _subcommand(
+        sub, "bench", _cmd_bench,
         help="benchmark every method against the simulated ground truth (the paper's Table 1)",
         description="Per task: simulate the ground truth of the library objects, train the "
         "reasoner on the source tool, and rank the candidates with it and with every "
@@ -389,7 +396,6 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--report-only", action="store_true",
                    help="only rebuild DIR/results.md and the plots from DIR's JSON files")
     _add_sweep_options(p)
-    p.set_defaults(func=_cmd_bench)
 
 
 def build_parser() -> argparse.ArgumentParser:
