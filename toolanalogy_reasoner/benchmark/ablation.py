@@ -116,6 +116,12 @@ def _estimates(report: Mapping[str, Any], model: CausalModel) -> dict[str, Estim
     return out
 
 
+def _feature_range(rec: FeatureRecord) -> FeatureRange:
+    assert rec.working_range is not None  # by_influence keeps features with a range only
+    lo, hi = rec.working_range
+    return FeatureRange(lo, hi, rec.unit)
+
+
 def ablation_accuracy(reports: Sequence[Mapping[str, Any]], labels: Sequence[float],
                       model: CausalModel) -> list[dict[str, Any]]:
     """Accuracy when only the ``k`` most influential causal features are checked.
@@ -149,7 +155,7 @@ def ablation_accuracy(reports: Sequence[Mapping[str, Any]], labels: Sequence[flo
     pred = np.ones(len(reports), dtype=bool)
     for k in range(len(ranked) + 1):
         used = ranked[:k]
-        rule = WorkingRangeRule({f.name: FeatureRange(*f.working_range, f.unit) for f in used})
+        rule = WorkingRangeRule({f.name: _feature_range(f) for f in used})
         decisions = [rule.decide(v) for v in values]
         pred = np.array([d.suitable for d in decisions], dtype=bool)
         # Per object: the share of its rollouts the verdict agrees with.
@@ -216,10 +222,7 @@ def generated_objects(task: str, model: CausalModel, table: Mapping[str, Feature
         except (OSError, ValueError, KeyError, ReasonerError):
             pass  # a stale or broken cache: draw again
     rng = np.random.default_rng([config.ablation_seed, TASKS.index(task)])
-    tools: list[Tool] = []
-    draws: list[dict[str, float]] = []
-    refused_until: list[int] = []
-    refused = 0
+    tools, draws, refused_until, refused = [], [], [], 0
     seen: set[str] = set()
     while len(tools) < n and refused < 50 * n + 50:
         draw = _draw_generated(model, names, len(tools), rng)

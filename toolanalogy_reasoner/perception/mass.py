@@ -263,7 +263,8 @@ def estimate_mass(
         if not est.lower_bound:
             break
     if not readings:
-        raise error  # type: ignore[misc]  (plan is never empty, so an error was recorded)
+        assert error is not None  # the plan is never empty, so a failed weighing left one
+        raise error
     full = [r for r in readings if not r.lower_bound]
     best = full[0] if full else max(readings, key=lambda r: r.kg)
     best.details.update(task=task_name, attempts=attempts, view_grasp=view_grasp,

@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Callable, Iterable, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -34,7 +35,7 @@ __all__ = ["Discovery", "FeatureData", "JointRun", "Runner"]
 class Runner:
     """Runs tools on every seed through the sweep runner and keeps their success counts."""
 
-    def __init__(self, env_id: str, seeds: Sequence[int], store: ResultStore | str,
+    def __init__(self, env_id: str, seeds: Sequence[int], store: ResultStore | str | Path,
                  executor: Executor, rollout_fn: Callable[..., Any] | None,
                  code_version: str | None, progress: bool) -> None:
         self.env_id, self.seeds, self.store, self.executor = env_id, list(seeds), store, executor

@@ -372,7 +372,7 @@ class Selector:
         grasp_local = rot.T @ (keypoints["grasp"] - pos)
         try:
             est = estimate_mass(self.task, real, seed=seed, grasp_point=grasp_local)
-            weighed = {"kg": est.kg, "lower_bound": est.lower_bound,
+            weighed: dict[str, Any] = {"kg": est.kg, "lower_bound": est.lower_bound,
                        "saturated": est.saturated, "lifted": est.lifted}
         except ToolAnalogyError as exc:  # the grasp point is off the object: no lift
             weighed = {"kg": 0.0, "lower_bound": True, "saturated": False, "lifted": False,

@@ -66,8 +66,8 @@ from toolanalogy_reasoner.geometry.chamfer import sample_surface, subsample
 
 __all__ = ["Candidate", "CandidateMaker", "Editor", "Problem", "shifted"]
 
-#: ``editor(tool, {Feature: slider}) -> Tool``.
-Editor = Callable[[Tool, Mapping[Feature, float]], Tool]
+#: ``editor(tool, {Feature: slider}) -> Tool`` (like :func:`toolanalogy_reasoner.editing.edit`).
+Editor = Callable[..., Tool]
 
 
 @dataclasses.dataclass
