@@ -5,9 +5,11 @@
   (:class:`CloudBatch`), render-free visibility (:func:`visible_mask`,
   :func:`synthetic_view`) and an occlusion test against an observed depth image
   (:class:`DepthVisibility`).
-* :mod:`~toolanalogy_reasoner.geometry.align`: PCA initial alignment with its sign and axis
-  ambiguities, and trimmed two-way point-to-point ICP, free (``"se3"``) or yaw-only for
-  table-top objects (``"se2z"``).
+* :mod:`~toolanalogy_reasoner.geometry.pca`: PCA initial alignments with their sign and axis
+  ambiguities; :mod:`~toolanalogy_reasoner.geometry.transforms`: rigid transforms and modes.
+* :mod:`~toolanalogy_reasoner.geometry.align`: trimmed two-way ICP (point-to-point or
+  point-to-plane), free (``"se3"``) or yaw-only for table-top objects (``"se2z"``), and the
+  model points a camera can see.
 """
 
 from toolanalogy_reasoner.geometry.align import (

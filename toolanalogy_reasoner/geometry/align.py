@@ -26,7 +26,6 @@ the view cannot see.
 from __future__ import annotations
 
 import dataclasses
-import itertools
 import math
 from collections.abc import Callable
 from typing import NamedTuple
@@ -39,6 +38,17 @@ from toolanalogy_reasoner.geometry.chamfer import (
     as_cloud,
     facing_mask,
     foreshortened_mask,
+)
+from toolanalogy_reasoner.geometry.pca import pca_candidates, pca_frame
+from toolanalogy_reasoner.geometry.transforms import (
+    MODES,
+    FixedZ,
+    _check_mode,
+    _fixed_z,
+    _homogeneous,
+    apply_transform,
+    invert,
+    rotation_z,
 )
 
 __all__ = [
@@ -55,8 +65,6 @@ __all__ = [
     "surfel_distances",
     "visible_source",
 ]
-
-MODES = ("se3", "se2z")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -85,137 +93,6 @@ class Alignment:
         return apply_transform(self.transform, points)
 
 
-def apply_transform(transform: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """``R @ p + t`` for each row p of ``points`` (n, 3)."""
-    t = np.asarray(transform, dtype=np.float64)
-    return np.asarray(points, dtype=np.float64) @ t[:3, :3].T + t[:3, 3]
-
-
-def invert(transform: np.ndarray) -> np.ndarray:
-    """The inverse of a rigid (4, 4) transform."""
-    t = np.asarray(transform, dtype=np.float64)
-    out = np.eye(4)
-    out[:3, :3] = t[:3, :3].T
-    out[:3, 3] = -t[:3, :3].T @ t[:3, 3]
-    return out
-
-
-def rotation_z(yaw: float) -> np.ndarray:
-    """Rotation (3, 3) by ``yaw`` [rad] about z."""
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def _check_mode(mode: str) -> str:
-    if mode not in MODES:
-        raise GeometryError(f"unknown alignment mode {mode!r}; use one of {', '.join(MODES)}")
-    return mode
-
-
-FixedZ = float | Callable[[np.ndarray], float] | None
-"""A pinned vertical translation [m]: a number, or a function of the rotation (3, 3) (the
-lowest point of a tilted model depends on the tilt), or None for a free one."""
-
-
-def _fixed_z(fixed_z: FixedZ, rot: np.ndarray, mode: str) -> float | None:
-    if fixed_z is None:
-        return None
-    if mode != "se2z":
-        raise GeometryError("fixed_z pins the vertical translation of a table-top object; it "
-                            "needs mode='se2z'")
-    value = float(fixed_z(rot)) if callable(fixed_z) else float(fixed_z)
-    if not math.isfinite(value):
-        raise GeometryError(f"fixed_z must be finite, got {value}")
-    return value
-
-
-def _homogeneous(rot: np.ndarray, trans: np.ndarray) -> np.ndarray:
-    out = np.eye(4)
-    out[:3, :3] = rot
-    out[:3, 3] = trans
-    return out
-
-
-# ----------------------------------------------------------------------------- PCA
-def pca_frame(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Centroid (3,), principal axes (3, 3) as columns (a proper rotation, largest variance
-    first) and the variances (3,) along them, of a cloud (n, 3)."""
-    pts = as_cloud(points)
-    centre = pts.mean(axis=0)
-    cov = np.cov((pts - centre).T) if len(pts) > 1 else np.zeros((3, 3))
-    values, vectors = np.linalg.eigh(cov)
-    order = np.argsort(values)[::-1]
-    axes = vectors[:, order]
-    if np.linalg.det(axes) < 0:
-        axes[:, 2] *= -1
-    return centre, axes, values[order]
-
-
-def _signed_permutations() -> list[np.ndarray]:
-    """The 24 proper rotations that permute and flip the coordinate axes."""
-    out = []
-    for perm in itertools.permutations(range(3)):
-        for signs in itertools.product((1.0, -1.0), repeat=3):
-            m = np.zeros((3, 3))
-            for row, (col, sign) in enumerate(zip(perm, signs, strict=True)):
-                m[row, col] = sign
-            if np.linalg.det(m) > 0:
-                out.append(m)
-    return out
-
-
-_PERMUTATIONS = _signed_permutations()
-
-
-def _xy_axis_angle(points: np.ndarray) -> float:
-    xy = points[:, :2] - points[:, :2].mean(axis=0)
-    cov = xy.T @ xy / max(len(xy) - 1, 1)
-    values, vectors = np.linalg.eigh(cov)
-    major = vectors[:, int(np.argmax(values))]
-    return math.atan2(major[1], major[0])
-
-
-def pca_candidates(source: np.ndarray, target: np.ndarray, *, mode: str = "se3",
-                   tilts: tuple[np.ndarray, ...] = (np.eye(3),),
-                   fixed_z: FixedZ = None) -> list[np.ndarray]:
-    """Initial transforms (4, 4) that put the source's principal axes on the target's.
-
-    A principal axis has no sign, and axes with similar variances can swap, so all the
-    ambiguous choices are returned and the caller keeps the best by Chamfer distance.
-
-    * ``"se3"``: the 24 proper signed permutations of the axes, with centroids matched.
-    * ``"se2z"``: for each fixed ``tilt`` (3, 3) of the source, the 4 yaws that align the
-      major axes in the xy plane (sign, and a quarter turn for square footprints); xy from the
-      centroids, z from the top (the highest points are the ones a camera above sees), or
-      ``fixed_z`` (see :func:`icp`) when given.
-    """
-    _check_mode(mode)
-    src = as_cloud(source, "source cloud")
-    tgt = as_cloud(target, "target cloud")
-    out = []
-    if mode == "se3":
-        c_s, a_s, _ = pca_frame(src)
-        c_t, a_t, _ = pca_frame(tgt)
-        for perm in _PERMUTATIONS:
-            rot = a_t @ perm @ a_s.T
-            out.append(_homogeneous(rot, c_t - rot @ c_s))
-        return out
-    theta_t = _xy_axis_angle(tgt)
-    for tilt in tilts:
-        tilted = src @ np.asarray(tilt, dtype=np.float64).T
-        theta_s = _xy_axis_angle(tilted)
-        for k in range(4):
-            rot = rotation_z(theta_t - theta_s + k * math.pi / 2) @ tilt
-            moved = src @ rot.T
-            trans = np.empty(3)
-            trans[:2] = tgt[:, :2].mean(axis=0) - moved[:, :2].mean(axis=0)
-            pinned = _fixed_z(fixed_z, rot, mode)
-            trans[2] = tgt[:, 2].max() - moved[:, 2].max() if pinned is None else pinned
-            out.append(_homogeneous(rot, trans))
-    return out
-
-
-# ----------------------------------------------------------------------------- ICP
 def rigid_fit(p: np.ndarray, q: np.ndarray, w: np.ndarray | None = None, *, mode: str = "se3",
               tilt: np.ndarray | None = None, fixed_z: float | None = None) -> np.ndarray:
     """The rigid transform (4, 4) minimising ``sum w_i ||T p_i - q_i||^2`` (weighted Kabsch).
@@ -655,3 +532,4 @@ def align(
             best = result
     assert best is not None
     return best
+
