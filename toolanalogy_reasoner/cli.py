@@ -17,16 +17,19 @@ import argparse
 import json
 import pathlib
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 __all__ = ["main"]
+
+# The subcommands import the packages they use inside their functions: importing the envs loads
+# MuJoCo and the robots, and ``toolanalogy --help`` (or a typo) should answer at once.
 
 
 def _cmd_rollout(args: argparse.Namespace) -> int:
     import toolanalogy_envs as te
-    from toolanalogy_envs.rollout import env_id_for
+    from toolanalogy_reasoner.tasks import lookup_task
 
-    env_id = env_id_for(args.task)
+    env_id = lookup_task(args.task).env_id
     tool = args.tool
     rows = []
     seeds = range(args.first_seed, args.first_seed + args.seeds)
@@ -112,8 +115,6 @@ def _cmd_tools(args: argparse.Namespace) -> int:
 
 
 def _cmd_gt(args: argparse.Namespace) -> int:
-    import pathlib
-
     from toolanalogy_reasoner.ground_truth import DEFAULT_STORE, ground_truth, save_ground_truth
     from toolanalogy_reasoner.sweeps import executor_for
 
@@ -134,8 +135,6 @@ def _cmd_gt(args: argparse.Namespace) -> int:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
-    import pathlib
-
     from toolanalogy_reasoner.pipeline import model_summary, train
 
     out = pathlib.Path(args.out)
@@ -247,17 +246,22 @@ def _add_sweep_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="toolanalogy",
-        description="ToolAnalogy Gym: creative robot tool use by counterfactual reasoning, "
-        "in MuJoCo.",
-        epilog="Offline use: export MENAGERIE_ROOT=/path/to/menagerie so robots load from disk.",
-    )
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+_TASK_HELP = "task name (pull, scoop, reach) or env id"
 
-    p = sub.add_parser(
-        "rollout",
+
+def _subcommand(sub: argparse._SubParsersAction, name: str,
+                func: Callable[[argparse.Namespace], int], *, help: str,
+                description: str) -> argparse.ArgumentParser:
+    """A subcommand's parser, run by ``func``."""
+    p = sub.add_parser(name, help=help, description=description)
+    p.set_defaults(func=func)
+    return p
+
+
+def _add_rollout(sub: argparse._SubParsersAction) -> None:
+    """`toolanalogy rollout`: its options."""
+    p = _subcommand(
+        sub, "rollout", _cmd_rollout,
         help="run a task's skill with a tool on several seeds",
         description="Run the task's keypoint skill with one tool on N seeds and "
         "print each seed's outcome (from the physics) and the success rate.",
@@ -284,10 +288,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="video format (default .gif; .mp4 needs the 'video' extra)")
     p.add_argument("--camera", default=None,
                    help="camera to record (default: the task's overview camera)")
-    p.set_defaults(func=_cmd_rollout)
 
-    p = sub.add_parser(
-        "tools",
+
+def _add_tools(sub: argparse._SubParsersAction) -> None:
+    """`toolanalogy tools`: its options."""
+    p = _subcommand(
+        sub, "tools", _cmd_tools,
         help="list built-in tools",
         description="List the registered tools with their role and tasks.",
     )
@@ -298,10 +304,12 @@ def build_parser() -> argparse.ArgumentParser:
         choices=["source", "variant", "library"],
         help="only tools of this role",
     )
-    p.set_defaults(func=_cmd_tools)
 
-    p = sub.add_parser(
-        "gt",
+
+def _add_gt(sub: argparse._SubParsersAction) -> None:
+    """`toolanalogy gt`: its options."""
+    p = _subcommand(
+        sub, "gt", _cmd_gt,
         help="ground truth by simulation for a task's library objects",
         description="Run every library object of a task (true mesh, mass and keypoints) "
         "through the task's skill on N seeds with the resumable sweep runner, print each "
@@ -309,7 +317,7 @@ def build_parser() -> argparse.ArgumentParser:
         "DIR/gt_<task>.json and DIR/gt_<task>.md. Finished rollouts are kept in a SQLite "
         "store, so an interrupted run resumes and a rerun only runs what is missing.",
     )
-    p.add_argument("--task", required=True, help="task name (pull, scoop, reach) or env id")
+    p.add_argument("--task", required=True, help=_TASK_HELP)
     p.add_argument("--seeds", type=int, default=10, help="number of seeds (default 10)")
     p.add_argument("--first-seed", type=int, default=0, help="first seed (default 0)")
     p.add_argument("--out", default=None, metavar="DIR",
@@ -317,9 +325,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--objects", nargs="+", default=None, metavar="NAME",
                    help="only these library objects (default: all of the task)")
     _add_sweep_options(p)
-    p.set_defaults(func=_cmd_gt)
-    p = sub.add_parser(
-        "train",
+
+
+def _add_train(sub: argparse._SubParsersAction) -> None:
+    """`toolanalogy train`: its options."""
+    p = _subcommand(
+        sub, "train", _cmd_train,
         help="discover a task's causal features and write a causal model file",
         description="Suggest features of the task's source tool, make 10 counterfactual "
         "edits per feature, run each on N seeds with the resumable sweep runner, test which "
@@ -328,7 +339,7 @@ def build_parser() -> argparse.ArgumentParser:
         "the model (JSON) and the sensitivity plot (<stem>_sensitivity.png) next to it. "
         "Finished rollouts are kept in the store, so a rerun only simulates what is missing.",
     )
-    p.add_argument("--task", required=True, help="task name (pull, scoop, reach) or env id")
+    p.add_argument("--task", required=True, help=_TASK_HELP)
     p.add_argument("--suggester", default="offline", choices=["offline", "vlm"],
                    help="feature suggester (default offline; vlm needs TOOLANALOGY_VLM_BASE_URL "
                    "and TOOLANALOGY_VLM_MODEL)")
@@ -344,10 +355,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, metavar="MODEL_JSON", help="model file to write")
     p.add_argument("--json", action="store_true", help="print the model as JSON")
     _add_sweep_options(p)
-    p.set_defaults(func=_cmd_train)
 
-    p = sub.add_parser(
-        "select",
+
+def _add_select(sub: argparse._SubParsersAction) -> None:
+    """`toolanalogy select`: its options."""
+    p = _subcommand(
+        sub, "select", _cmd_select,
         help="classify a task's candidate objects with a causal model and rank them",
         description="Observe every library candidate of the task (one depth view; a mass "
         "from the joint torques of a lift), fit the source tool's causal sliders to its "
@@ -357,7 +370,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--execute runs the best candidate with its transferred keypoints and moves on to "
         "the next suitable one on failure.",
     )
-    p.add_argument("--task", required=True, help="task name (pull, scoop, reach) or env id")
+    p.add_argument("--task", required=True, help=_TASK_HELP)
     p.add_argument("--model", required=True, metavar="MODEL_JSON",
                    help="causal model file written by `toolanalogy train`")
     p.add_argument("--seed", type=int, default=0,
@@ -377,10 +390,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true",
                    help="print [{name, suitable, score, explanation, inferred}] as JSON")
     p.add_argument("--full", action="store_true", help="with --json: add every detail")
-    p.set_defaults(func=_cmd_select)
 
-    p = sub.add_parser(
-        "bench",
+
+def _add_bench(sub: argparse._SubParsersAction) -> None:
+    """`toolanalogy bench`: its options."""
+    p = _subcommand(
+        sub, "bench", _cmd_bench,
         help="benchmark every method against the simulated ground truth (the paper's Table 1)",
         description="Per task: simulate the ground truth of the library objects, train the "
         "reasoner on the source tool, and rank the candidates with it and with every "
@@ -423,7 +438,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--report-only", action="store_true",
                    help="only rebuild DIR/results.md and the plots from DIR's JSON files")
     _add_sweep_options(p)
-    p.set_defaults(func=_cmd_bench)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="toolanalogy",
+        description="ToolAnalogy Gym: creative robot tool use by counterfactual reasoning, "
+        "in MuJoCo.",
+        epilog="Offline use: export MENAGERIE_ROOT=/path/to/menagerie so robots load from disk.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    _add_rollout(sub)
+    _add_tools(sub)
+    _add_gt(sub)
+    _add_train(sub)
+    _add_select(sub)
+    _add_bench(sub)
     return parser
 
 

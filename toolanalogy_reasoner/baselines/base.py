@@ -24,12 +24,17 @@ import abc
 import dataclasses
 import math
 import time
-from collections.abc import Callable, Mapping, Sequence
+import traceback
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any, ClassVar
 
 import numpy as np
+from tqdm.auto import tqdm
 
-from toolanalogy_reasoner.errors import ReasonerError
+from toolanalogy_envs import make_tool
+from toolanalogy_reasoner.errors import BaselineError, ReasonerError
+from toolanalogy_reasoner.jsonable import jsonable
+from toolanalogy_reasoner.tasks import TaskSpec, lookup_task
 
 __all__ = [
     "STATUS_NOT_RUN",
@@ -38,19 +43,16 @@ __all__ = [
     "BaselineError",
     "BaselineUnavailable",
     "Ranking",
-    "canonical_task",
+    "SeedRankings",
+    "baseline_task",
     "jsonable",
+    "ranking_details",
     "resolve_candidates",
 ]
 
 STATUS_OK = "ok"
 STATUS_NOT_RUN = "not run"
 _TASKS = ("pull", "scoop", "reach")
-
-
-class BaselineError(ReasonerError, ValueError):
-    """A baseline was called wrongly (unknown task, duplicate candidate names, bad option),
-    or broke its own contract."""
 
 
 class BaselineUnavailable(ReasonerError, RuntimeError):
@@ -64,21 +66,6 @@ class BaselineUnavailable(ReasonerError, RuntimeError):
     def __init__(self, message: str, label: str = "") -> None:
         super().__init__(message)
         self.label = label
-
-
-def jsonable(value: Any) -> Any:
-    """``value`` with numpy arrays and scalars turned into lists and Python numbers."""
-    if isinstance(value, Mapping):
-        return {str(k): jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return jsonable(dataclasses.asdict(value))
-    return value
 
 
 @dataclasses.dataclass(frozen=True)
@@ -188,26 +175,47 @@ class Ranking:
                          "details": dict(self.details)})
 
 
+@dataclasses.dataclass(frozen=True)
+class SeedRankings:
+    """A method's rankings of one task's candidates on several placement seeds.
+
+    Attributes:
+        rankings: One ranking per seed, in seed order; a ``"not run"`` ranking ends it early.
+        seconds_per_object: Classification time per object [s]: the method's own measure, or
+            each ranking's time divided by the number of candidates (empty when not run).
+        details: What the benchmark records beside the rows (JSON-ready): the orders and
+            scores per seed, or why the method stopped.
+    """
+
+    rankings: tuple[Ranking, ...]
+    seconds_per_object: tuple[float, ...] = ()
+    details: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        """Every seed was ranked."""
+        return bool(self.rankings) and self.rankings[-1].ok
+
+
+def ranking_details(rankings: Sequence[Ranking]) -> dict[str, Any]:
+    """The benchmark's record of ``"ok"`` rankings: orders and scores per seed, the reason."""
+    return {"orders": [list(r.order) for r in rankings],
+            "scores": [dict(r.scores) for r in rankings],
+            "reason": rankings[0].reason}
+
+
 # ----------------------------------------------------------------------------- inputs
-def canonical_task(task: str) -> tuple[str, str]:
-    """``(task name, env id)`` of a task name (``"pull"``) or an env id (``"ToolPull-v0"``).
+def baseline_task(task: str) -> TaskSpec:
+    """The spec of a task name (``"pull"``) or env id (``"ToolPull-v0"``), as baselines look it up.
 
     Raises:
-        BaselineError: The task is unknown; the message lists the valid names.
+        UnknownTaskError: The task is unknown (a :class:`BaselineError`; lists the valid names).
     """
-    from toolanalogy_envs.rollout import TASK_ENV_IDS
-
-    for name, env_id in TASK_ENV_IDS.items():
-        if task in (name, env_id):
-            return name, env_id
-    valid = [*TASK_ENV_IDS, *TASK_ENV_IDS.values()]
-    raise BaselineError(f"unknown task {task!r}; valid: {', '.join(valid)}")
+    return lookup_task(task, lead="valid")
 
 
 def _resolve_tool(tool: Any) -> Any:
     if isinstance(tool, str):
-        from toolanalogy_envs import make_tool
-
         return make_tool(tool)
     if not all(hasattr(tool, a) for a in ("name", "mesh", "mass", "keypoints", "content_hash")):
         raise BaselineError(f"expected a toolanalogy_envs.Tool or a tool name, got "
@@ -272,7 +280,7 @@ class Baseline(abc.ABC):
             BaselineError: Bad arguments, or the implementation broke the contract.
         """
         started = time.perf_counter()
-        task_name, _env_id = canonical_task(task)
+        task_name = baseline_task(task).name
         tools = resolve_candidates(candidates)
         source_tool = _resolve_tool(source)
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
@@ -290,6 +298,43 @@ class Baseline(abc.ABC):
             raise BaselineError(f"{type(self).__name__} scored {sorted(result.scores)} but the "
                                 f"candidates are {sorted(names)}")
         return dataclasses.replace(result, seconds=time.perf_counter() - started)
+
+    def rank_seeds(self, task: str, candidates: Sequence[Any], source: Any, *,
+                   seeds: Iterable[int], progress: bool = False) -> SeedRankings:
+        """Rank ``candidates`` on every placement seed (the benchmark's one ranking loop).
+
+        Stops at the first seed where the method cannot run (the last ranking is then
+        ``"not run"``, its reason naming the seed) or raises (the reason names the exception;
+        ``details["traceback"]`` holds it). A method that ranks all seeds at once, or whose
+        ranking does not depend on the seed, overrides this.
+
+        Args:
+            task: Task name or env id.
+            candidates: The objects to rank (see :meth:`rank`).
+            source: The task's source tool.
+            seeds: The placement seeds, in order.
+            progress: Show a progress bar over the seeds.
+        """
+        rankings: list[Ranking] = []
+        for index, seed in enumerate(tqdm(list(seeds), desc=f"{self.method} {task}",
+                                          unit="seed", disable=not progress,
+                                          dynamic_ncols=True)):
+            try:
+                ranking = self.rank(task, candidates, source, seed=seed)
+            except Exception as exc:  # noqa: BLE001 - a broken method is a "not run" row
+                failed = Ranking.not_run(self.method, f"failed at seed {seed}: "
+                                         f"{type(exc).__name__}: {exc}")
+                return SeedRankings((*rankings, failed),
+                                    details={"traceback": traceback.format_exc()})
+            if not ranking.ok:  # e.g. no endpoint, or one that stopped answering
+                if index:
+                    ranking = dataclasses.replace(
+                        ranking, reason=f"stopped at seed {seed}: {ranking.reason}")
+                return SeedRankings((*rankings, ranking))
+            rankings.append(ranking)
+        n = len(candidates)
+        return SeedRankings(tuple(rankings), tuple(r.seconds / n for r in rankings),
+                            ranking_details(rankings))
 
     @abc.abstractmethod
     def _rank(self, task: str, candidates: list[Any], source: Any, *, seed: int) -> Ranking:

@@ -18,6 +18,7 @@ from collections.abc import Iterable, Mapping, Sequence
 import numpy as np
 import trimesh
 
+from toolanalogy_envs.objects import make_tool
 from toolanalogy_envs.tool import Tool
 from toolanalogy_reasoner.editing.features import (
     EditError,
@@ -33,6 +34,7 @@ from toolanalogy_reasoner.editing.programs import (
     program_for,
     spec_from_request,
 )
+from toolanalogy_reasoner.errors import ReasonerError
 
 __all__ = [
     "EditabilityReport",
@@ -40,6 +42,7 @@ __all__ = [
     "edit",
     "editability_report",
     "feature_from_request",
+    "feature_table",
     "features_for",
     "generic_features",
 ]
@@ -79,6 +82,19 @@ def generic_features(tool: Tool) -> dict[str, Feature]:
             continue  # e.g. a centre-of-mass edit a multi-part tool cannot do
         out.setdefault(feature.name, feature)
     return out
+
+
+def feature_table(tool: Tool, names: Iterable[str]) -> dict[str, Feature]:
+    """The features of ``tool`` that a model names: its feature table (:func:`features_for`),
+    completed with :func:`generic_features` when the table lacks one of ``names`` (or the tool
+    has no table)."""
+    try:
+        table = dict(features_for(tool))
+    except ReasonerError:
+        table = {}
+    if any(n not in table for n in names):
+        table = {**generic_features(tool), **table}
+    return table
 
 
 def feature_from_request(tool: Tool, request: Mapping[str, object] | str) -> Feature:
@@ -200,8 +216,6 @@ def editability_report(
         if isinstance(request, Mapping) and request.get("tool") is not None:
             given = request["tool"]
             if isinstance(given, str):
-                from toolanalogy_envs.objects import make_tool
-
                 given = make_tool(given)
             if not isinstance(given, Tool):
                 raise EditError(f"a request's 'tool' must be a Tool or a registered tool name, "
