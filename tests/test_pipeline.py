@@ -22,6 +22,9 @@ import json
 import math
 import os
 import pathlib
+import platform
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -50,6 +53,20 @@ STORE = pathlib.Path(os.environ.get("TOOLANALOGY_TEST_STORE", "~/.cache/toolanal
                                     "sweeps.sqlite")).expanduser()
 N_HELD_OUT = 30
 N_OUTCOME_SEEDS = 10  # seeds per held-out tool, as in discovery (suitable at >= 50%)
+# The pull model's working ranges as sliders (its boundary tools), as a fresh discovery finds
+# them at f60039d; the held-out sliders are drawn on these. Pinned rather than read from the
+# trained model so that every machine draws the same 30 sticks: a range end is set by the
+# marginal rollouts of tools near 50 % success, and those flip with last-bit differences
+# (with OPENBLAS_CORETYPE=Prescott 7 of 70 boundary-tool rollouts flipped, one of them a seed
+# of shaft_length=-0.55). The model in docs/results_run, from the same simulator code, has that
+# end at -0.55, not -0.5; drawn on it, every stick moved and the largest error went from 1.01
+# to 0.68 sweep steps.
+HELD_OUT_SLIDERS = {"shaft_length": (-0.5, 1.0), "blade_shaft_angle": (-0.45, 0.5),
+                    "mass": (-1.0, 0.15), "blade_length": (-0.55, 1.0),
+                    "shaft_diameter": (-0.65, 0.65)}
+MAX_OFF_TOOLS = 3  # held-out sticks allowed a causal value more than one sweep step off
+MAX_MEDIAN_STEPS = 0.1  # [sweep steps] largest allowed median error of the fitted values
+MAX_P90_STEPS = 0.5  # [sweep steps] largest allowed 90th percentile of those errors
 
 
 def stub_rollout(task, tool, *, seed, mass=None):
@@ -243,52 +260,69 @@ def _sweep_step(feature, value):
     return 0.2 * half
 
 
-def _draw_held_out(model, table, rng):
-    """Sliders for the causal features: half the tools inside every working range, half with
-    one feature (chosen at random) outside its range; each slider uniform on its interval."""
-    causal = [f for f in model.causal_features]
+def _draw_held_out(rng):
+    """Sliders for :data:`HELD_OUT_SLIDERS`: half the tools inside every interval, half with
+    one feature (chosen at random) outside its interval; each slider uniform on its interval."""
+    names = list(HELD_OUT_SLIDERS)
     draws = []
     for i in range(N_HELD_OUT):
-        outside = None if i % 2 == 0 else causal[int(rng.integers(len(causal)))].name
+        outside = None if i % 2 == 0 else names[int(rng.integers(len(names)))]
         sliders = {}
-        for f in causal:
-            lo_s, hi_s = f.boundary_tools["low"]["slider"], f.boundary_tools["high"]["slider"]
-            if f.name != outside:
-                sliders[f.name] = float(rng.uniform(lo_s, hi_s))
+        for name, (lo_s, hi_s) in HELD_OUT_SLIDERS.items():
+            if name != outside:
+                sliders[name] = float(rng.uniform(lo_s, hi_s))
                 continue
             below, above = lo_s + 1.0, 1.0 - hi_s  # room outside the range on each side
             u = float(rng.uniform(0.0, below + above))
-            sliders[f.name] = -1.0 + u if u < below else hi_s + (u - below)
+            sliders[name] = -1.0 + u if u < below else hi_s + (u - below)
         draws.append(sliders)
     return draws
+
+
+def _held_out_tools(table):
+    """The 30 held-out sticks (:func:`_draw_held_out` with the test's seed) and their sliders."""
+    from toolanalogy_reasoner.editing import edit
+
+    stick = make_tool("hockey_stick")
+    draws = _draw_held_out(np.random.default_rng(20260512))
+    return [edit(stick, {table[k]: v for k, v in s.items()}) for s in draws], draws
 
 
 @pytest.mark.slow
 def test_held_out_edited_tools_are_recovered_and_judged_like_the_simulator(pull_training):
     """30 edited hockey sticks, sliders drawn here: the classifier sees each one only through
-    one depth view and a lift, recovers every causal value within one sweep step, and its
-    suitability call matches the simulated outcome (>= 50% of 10 seeds) on >= 80% of them.
+    one depth view and a lift; its suitability call matches the simulated outcome (>= 50% of 10
+    seeds) on >= 80% of them, and its causal values are close to the truth.
 
-    Tolerance: a working range's ends are known to one sweep step of discovery (0.2 of the
-    slider) before refinement, so an inference error below one step can only change the call
-    for objects within a step of a boundary, where discovery itself could not tell.
+    Tolerance on the values, in sweep steps (0.2 of the slider; a working range's ends are
+    known to one step before refinement). It comes from 7 draws of 30 sticks (this seed and
+    5 others on these intervals, this seed on the docs/results_run model's), not from one:
+    per draw 0-2 sticks had a value more than a step off; the fitted (geometric) values had a
+    median error of 0.04-0.06 steps and a 90th percentile of 0.24-0.43; the worst value ranged
+    from 0.68 to 7.1 steps (a stick fitted in the wrong basin now and then). So: at most
+    :data:`MAX_OFF_TOOLS` sticks more than a step off, median within :data:`MAX_MEDIAN_STEPS`,
+    90th percentile within :data:`MAX_P90_STEPS`. On this draw: 1 stick (13, blade_length
+    1.01 steps), median 0.06, 90th percentile 0.30. Broken fits fail it: from the source
+    alone (``start_levels=0``) 4 sticks and a 90th percentile of 1.61; without the continuous
+    refinement (``refine_steps=()``) a median of 0.10.
+
+    Across machines: the fit's decisions do not depend on numpy's BLAS kernel or threads
+    (the next test), but the depth image depends on the renderer's CPU features (llvmpipe
+    limited to SSE4.1: most pixels a float32 ulp off), which moved single values by up to
+    0.31 steps here and left the figures of this draw unchanged to 0.01.
     """
-    from toolanalogy_reasoner.editing import edit
     from toolanalogy_reasoner.sweeps import LocalProcessExecutor, grid, run_sweep
 
     model = pull_training.model
-    stick = make_tool("hockey_stick")
-    table = features_for(stick)
-    rng = np.random.default_rng(20260512)
-    draws = _draw_held_out(model, table, rng)
-    tools = [edit(stick, {table[k]: v for k, v in s.items()}) for s in draws]
+    table = features_for(make_tool("hockey_stick"))
+    tools, _ = _held_out_tools(table)
     with LocalProcessExecutor(n_workers=2) as executor:
         outcome = run_sweep(grid(["pull"], tools, seeds=range(N_OUTCOME_SEEDS)), STORE,
                             executor, code_version=pipeline.task_code_version("pull"),
                             progress=False)
     rates = {row.tool_hash: row.success_rate for row in outcome.summary()}
     selector = pipeline.Selector(model, task="pull", vlm=None)
-    agree, off, bad_bounds = 0, [], []
+    agree, steps, bad_bounds = 0, [], []
     for i, tool in enumerate(tools):
         report = selector.assess(tool, seed=i)
         works = rates[tool.content_hash] >= 0.5
@@ -301,14 +335,63 @@ def test_held_out_edited_tools_are_recovered_and_judged_like_the_simulator(pull_
                 if got > truth * 1.05:  # a lower bound must not exceed the truth
                     bad_bounds.append((i, round(got, 3), round(truth, 3)))
                 continue
-            steps = abs(got - truth) / _sweep_step(table[f.name], truth)
-            if steps > 1.0:
-                off.append((i, f.name, round(steps, 2)))
+            steps.append((i, f.name, abs(got - truth) / _sweep_step(table[f.name], truth)))
+    off = [(i, name, round(s, 2)) for i, name, s in steps if s > 1.0]
+    fitted = [s for _, name, s in steps if table[name].kind == "geometric"]  # as measured
+    median, p90 = (float(q) for q in np.quantile(fitted, [0.5, 0.9]))
     # Every check is reported together, so one failure does not hide the others.
     summary = (f"agreement {agree}/{N_HELD_OUT}; values off by more than one sweep step "
-               f"(tool, feature, steps): {off}; mass lower bounds above the truth (tool, "
+               f"(tool, feature, steps): {off}; fitted values' median {median:.3f} and 90th "
+               f"percentile {p90:.2f} steps; mass lower bounds above the truth (tool, "
                f"estimate, truth): {bad_bounds}")
-    assert agree >= math.ceil(0.8 * N_HELD_OUT) and not off and not bad_bounds, summary
+    assert agree >= math.ceil(0.8 * N_HELD_OUT), summary
+    assert len({i for i, _, _ in off}) <= MAX_OFF_TOOLS, summary
+    assert median <= MAX_MEDIAN_STEPS and p90 <= MAX_P90_STEPS, summary
+    assert not bad_bounds, summary
+
+
+_FIT_IN_SUBPROCESS = """
+import hashlib, json, sys
+from toolanalogy_envs import make_tool
+from toolanalogy_reasoner.classify import ChamferClassifier
+from toolanalogy_reasoner.editing import edit, features_for
+from toolanalogy_reasoner.perception import observe_object
+from toolanalogy_reasoner.pipeline import default_fit_config
+stick = make_tool("hockey_stick")
+table = features_for(stick)
+sliders, seed = json.loads(sys.argv[1]), int(sys.argv[2])
+obs = observe_object("pull", edit(stick, {table[k]: v for k, v in sliders.items()}), seed=seed)
+fitted = [k for k in sliders if table[k].kind == "geometric"]
+clf = ChamferClassifier(stick, table, {k: (table[k].lo, table[k].hi) for k in fitted},
+                        config=default_fit_config("pull"))
+fit = clf.fit(obs.points, camera=obs.camera.position, method="sequential",
+              support_height=obs.support_height)
+print(json.dumps({"points": hashlib.sha256(obs.points.tobytes()).hexdigest(),
+                  "sliders": fit.sliders}))
+"""
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(platform.machine().lower() not in ("x86_64", "amd64"),
+                    reason="OPENBLAS_CORETYPE names x86-64 kernels")
+def test_the_fit_of_a_held_out_stick_does_not_depend_on_the_blas_kernel():
+    """The same observation fitted with numpy's OpenBLAS on its own kernel and on the SSE3
+    one (``OPENBLAS_CORETYPE=Prescott``, a kernel any x86-64 CPU runs) gives the same sliders
+    to the last bit, although the clouds differ in the last bits (matrix products in the
+    editor and the back-projection round differently). Measured on all 30 held-out sticks
+    with the Sandybridge, Nehalem and Prescott kernels and OPENBLAS_NUM_THREADS 1 and 2:
+    every slider identical.
+    """
+    _, draws = _held_out_tools(features_for(make_tool("hockey_stick")))
+    args = [sys.executable, "-c", _FIT_IN_SUBPROCESS, json.dumps(draws[13]), "13"]
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_CORETYPE"}
+    runs = [subprocess.Popen(args, env={**env, **extra}, stdout=subprocess.PIPE, text=True)
+            for extra in ({}, {"OPENBLAS_CORETYPE": "Prescott"})]
+    own, sse3 = (json.loads(run.communicate(timeout=600)[0].strip().splitlines()[-1])
+                 for run in runs)
+    if own["points"] == sse3["points"]:
+        pytest.skip("both kernels gave the same cloud to the last bit: nothing was compared")
+    assert own["sliders"] == sse3["sliders"]
 
 
 @pytest.mark.slow

@@ -495,8 +495,9 @@ class Selector:
         method: Classifier optimiser: ``"sequential"`` (the default, the paper's search) or
             ``"fast"`` (the precomputed lattice, then a short refinement). Sequential is the
             default because it recovers the pull model's four causal geometric features best:
-            on the 30 held-out sticks of tests/test_pipeline.py no value was more than a sweep
-            step off (2.2 s CPU per object), against 2 of 30 for the fast optimiser (1.2 s).
+            on the 30 held-out sticks drawn on the docs/results_run model's ranges no value was
+            more than a sweep step off (2.2 s CPU per object), against 2 of 30 for the fast
+            optimiser (1.2 s); tests/test_pipeline.py says what other draws give.
         complete: Complete each cloud by mirror symmetry before fitting.
         vlm: ``"auto"`` (use the configured endpoint, if any), a ``VLMClient``, or None.
         n_points: Points per observed cloud.
