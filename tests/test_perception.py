@@ -242,10 +242,9 @@ def test_the_wrench_fit_inverts_the_jacobian_transpose():
 
 
 def _held_out_stick_9():
-    """Tool 9 of tests/test_pipeline.py's held-out draw (rng seed 20260512) and the grasp
-    point the pipeline transferred to it (tool frame): a short-shafted stick that the fingers
-    miss, so it jams against one finger and chatters (it once gave a 'lower bound' of 0.48 kg
-    for its 0.293 kg)."""
+    """Tool 9 of an earlier held-out draw of tests/test_pipeline.py (rng seed 20260512) and the
+    grasp point the pipeline transferred to it (tool frame, 10 cm off the short shaft's axis,
+    on its blade side)."""
     from toolanalogy_reasoner.editing import edit, features_for
 
     stick = make_tool("hockey_stick")
@@ -262,11 +261,22 @@ def stick_9():
     return _held_out_stick_9()
 
 
-def test_a_chattering_grasp_gives_a_bound_below_the_truth_not_above_it(stick_9):
+def test_the_transferred_grasp_is_centred_on_the_handle_and_weighs_the_stick_exactly(stick_9):
+    # The keypoint lies off the shaft's axis; the pull skill's grasp aims at the handle's centre
+    # line through it (skills/geometry.grasp_section), so the fingers hold the stick firmly.
     tool, grasp_point = stick_9
     est = estimate_mass("pull", tool, seed=9, grasp_point=grasp_point, grasp="keypoint")
-    assert est.lower_bound and not est.details["quasi_static"]
-    assert est.details["kg_spread"] > 0.1  # [kg] the per-step reading swings
+    assert not est.lower_bound and est.details["quasi_static"]
+    assert est.kg == pytest.approx(tool.mass, rel=0.01)
+
+
+def test_a_grasp_at_the_very_end_of_the_shaft_gives_a_bound_below_the_truth(stick_9):
+    # Closed on the last few millimetres of the 13 cm shaft, the fingers do not carry the stick
+    # on their own: the reading is a lower bound, never more than the true mass.
+    tool, _ = stick_9
+    est = estimate_mass("pull", tool, seed=9, grasp_point=np.array([0.125, 0.001, -0.002]),
+                        grasp="keypoint")
+    assert est.lower_bound
     assert est.kg <= tool.mass
 
 
