@@ -147,6 +147,9 @@ class ToolEnv(gym.Env, EzPickle):
         self._renderer: mujoco.Renderer | None = None
         self._recorder: FrameRecorder | None = None
         self._unstable = False
+        # Live views into MjData, looked up once: the stability check runs every physics step.
+        self._qvel_view = self.data.qvel
+        self._badqacc = self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC]
         self._memo: dict[str, Any] = {}
         self._memo_time = -1.0
         self._cache_ids()
@@ -294,13 +297,14 @@ class ToolEnv(gym.Env, EzPickle):
         return True
 
     def _is_stable(self) -> bool:
-        d = self.data
         # MuJoCo resets the state itself on a bad acceleration, so its warning counter is the
         # reliable sign; the velocity bound catches blow-ups before they reach that point.
-        if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
+        if self._badqacc.number > 0:
             return False
-        peak = float(np.max(np.abs(d.qvel)))
-        return peak < _MAX_QVEL  # NaN compares False
+        qvel = self._qvel_view
+        if mujoco.mju_norm(qvel) < _MAX_QVEL:  # bounds every entry; fast, and NaN fails it
+            return True
+        return bool(qvel.max() < _MAX_QVEL and qvel.min() > -_MAX_QVEL)  # NaN compares False
 
     def memo(self, key: str, compute):
         """``compute()``, cached until the simulation state changes (keyed on sim time).

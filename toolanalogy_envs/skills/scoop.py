@@ -132,7 +132,13 @@ def _frame(first: np.ndarray, third: np.ndarray) -> np.ndarray:
     if np.linalg.norm(e3) < 1e-6:  # third is parallel to first: any perpendicular will do
         e3 = np.cross(e1, [1.0, 0.0, 0.0] if abs(e1[0]) < 0.9 else [0.0, 1.0, 0.0])
     e3 = e3 / np.linalg.norm(e3)
-    return np.column_stack([e1, np.cross(e3, e1), e3])
+    frame = np.empty((3, 3))
+    frame[:, 0], frame[:, 2] = e1, e3
+    # e3 x e1, written out (np.cross costs ten times more on 3-vectors, same arithmetic)
+    frame[0, 1] = e3[1] * e1[2] - e3[2] * e1[1]
+    frame[1, 1] = e3[2] * e1[0] - e3[0] * e1[2]
+    frame[2, 1] = e3[0] * e1[1] - e3[1] * e1[0]
+    return frame
 
 
 class ScoopSkill(PandaSkill):
@@ -147,6 +153,10 @@ class ScoopSkill(PandaSkill):
         super().__init__(env)
         self.config = config or ScoopSkillConfig()
         self._wrist_dofs = env._arm_vadr[4:7]
+        first, last = int(self._wrist_dofs[0]), int(self._wrist_dofs[-1])
+        if last - first != len(self._wrist_dofs) - 1:
+            raise RuntimeError("the Panda's wrist joints 5-7 are expected to have adjacent dofs")
+        self._wrist_force = env.data.qfrc_actuator[first:last + 1]  # a live view of MjData
         self._wrist_limit = 12.0  # [N m] Franka / Menagerie limit of joints 5-7
         self._wrist_peak = 0.0  # [N m]
         self._wrist_saturated = 0  # physics steps with a wrist joint at its limit
@@ -165,6 +175,7 @@ class ScoopSkill(PandaSkill):
         # chosen closing direction by _plan_grasp_point.
         self._grasp_local = np.asarray(env.tool.keypoints["grasp"], dtype=float)
         self._tip_local = np.asarray(env.tool.keypoints["contact"], dtype=float)
+        self._axes_cache: tuple | None = None  # _tool_axes() for the current grasp and tip
 
     # ------------------------------------------------------------------ motion primitives
     def _command(self, q: np.ndarray) -> None:
@@ -173,12 +184,12 @@ class ScoopSkill(PandaSkill):
 
     def _step(self) -> bool:
         """One physics step; every few steps, record the wrist load (peak, saturated time)."""
-        env = self.env
-        if not env.physics_step(1):
+        if not self.env.physics_step(1):
             return False
         self._steps += 1
         if self._steps % _MONITOR_EVERY == 0:
-            load = float(np.max(np.abs(env.data.qfrc_actuator[self._wrist_dofs])))
+            wrist = self._wrist_force
+            load = float(max(wrist.max(), -wrist.min()))
             self._wrist_peak = max(self._wrist_peak, load)
             if load >= 0.99 * self._wrist_limit:
                 self._wrist_saturated += _MONITOR_EVERY
@@ -187,10 +198,15 @@ class ScoopSkill(PandaSkill):
     def _goto(self, q_next: np.ndarray, q_prev: np.ndarray, seconds: float) -> bool:
         """Move the joint targets linearly from q_prev to q_next, updated every physics step
         (a servo fed targets at a coarser rate sees steps that spike the wrist torques)."""
-        steps = max(1, int(round(seconds / self.env.model.opt.timestep)))
+        env = self.env
+        steps = max(1, int(round(seconds / env.model.opt.timestep)))
         delta = (q_next - q_prev) / steps
-        for i in range(1, steps + 1):
-            self._command(q_prev + delta * i)
+        # Every step's target at once, clipped as set_arm_target clips them.
+        targets = q_prev + delta * np.arange(1, steps + 1, dtype=float)[:, None]
+        np.minimum(np.maximum(targets, env._ctrl_lo, out=targets), env._ctrl_hi, out=targets)
+        ctrl, arm = env.data.ctrl, env._arm_u
+        for target in targets:
+            ctrl[arm] = target
             if not self._step():
                 return False
         return True
@@ -507,8 +523,11 @@ class ScoopSkill(PandaSkill):
         working part's far end (:func:`~toolanalogy_envs.skills.geometry.working_tip`).
         """
         grasp, tip = self._grasp_local, self._tip_local
-        basis = _frame(tip - grasp, np.array([0.0, 0.0, 1.0]))
-        return basis, tip - self.config.pivot_from_tip * basis[:, 0]
+        key = (grasp.tobytes(), tip.tobytes())
+        if self._axes_cache is None or self._axes_cache[0] != key:
+            basis = _frame(tip - grasp, np.array([0.0, 0.0, 1.0]))
+            self._axes_cache = (key, basis, tip - self.config.pivot_from_tip * basis[:, 0])
+        return self._axes_cache[1], self._axes_cache[2]
 
     def _heading(self) -> np.ndarray:
         """Horizontal unit vector (3,) of the sweep direction."""

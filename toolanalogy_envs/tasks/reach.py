@@ -438,8 +438,10 @@ class ToolReachEnv(SpotToolEnv):
 
     def platform_front_gap(self) -> float:
         """How far [m] the platform's foremost point stays in front of the shelf's front."""
-        pos, rot = self.tool_pose()
-        return float(self.layout.shelf_x - np.max(self._tool_points @ rot[0] + pos[0]))
+        body = self._tool_body
+        # The first row of the platform's rotation, read in place (the push asks every step).
+        front = np.max(self._tool_points @ self.data.xmat[body, :3] + self.data.xpos[body, 0])
+        return float(self.layout.shelf_x - front)
 
     def _task_obs(self) -> np.ndarray:
         pos, quat = self.target_pose()
