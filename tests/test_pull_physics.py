@@ -115,15 +115,18 @@ def test_a_6_kg_stick_turns_in_the_grasp_and_never_leaves_the_table(heavy, hocke
 
 
 def test_a_handle_thicker_than_the_open_gripper_cannot_be_grasped(thick_handle):
-    # A 10 cm shaft does not fit between fingers that open to 8 cm: they come down on top of
-    # it (guarded descent stops on contact), close over it and lift nothing.
+    # A 10 cm shaft does not fit between fingers that open to 8 cm: they cannot pass the level
+    # where it is 8 cm wide, so they pinch its top cap, which slips out of them under the lift
+    # on most seeds (and is held too high to place the blade where it is).
     tool = te.make_tool("pull_thick_handle_stick")
     assert 2 * tool.assembly.parts["shaft"].shape.radius > 0.08
-    missed = [r for r in _failures(thick_handle)
-              if r.metrics["descent_blocked"] and r.metrics["lift_clearance"] < 0.01]
-    assert len(missed) >= 8, [r.metrics for r in thick_handle]
-    for r in missed:
-        assert not r.metrics["tool_held_ever"]
+    failures = _failures(thick_handle)
+    assert len(failures) >= 8, [r.metrics for r in thick_handle]
+    never_carried = [r for r in failures
+                     if not r.metrics["tool_held_ever"] and r.metrics["lift_clearance"] < 0.01]
+    assert len(never_carried) >= 6, [r.metrics for r in thick_handle]
+    for r in failures:
+        assert r.metrics["grasp_width"] < 0.08  # [m] the fingers closed on the cap, not around
         assert r.metrics["puck_displacement"] < 0.05  # [m]
 
 
@@ -197,9 +200,12 @@ def test_reset_draws_puck_and_tool_within_their_10_cm_squares(env):
     for seed in range(20):
         env.reset(seed=seed)
         puck = env.puck_pose()[0]
-        grasp = env.tool_keypoints_world()["grasp"]
+        pos, rot = env.tool_pose()
+        near_x = float(np.min(env.tool.mesh.vertices @ rot[0] + pos[0]))  # the tool's near end
+        grasp_y = env.tool_keypoints_world()["grasp"][1]
         assert np.all(np.abs(puck[:2] - lay.puck_center) <= lay.placement_half_range + 1e-9)
-        assert np.all(np.abs(grasp[:2] - lay.grasp_center) <= lay.placement_half_range + 1e-9)
+        assert abs(near_x - lay.tool_center[0]) <= lay.placement_half_range + 1e-9
+        assert abs(grasp_y - lay.tool_center[1]) <= lay.placement_half_range + 1e-9
         assert np.hypot(*puck[:2]) > 0.9  # beyond the arm's ~0.8 m top-down reach
 
 

@@ -174,8 +174,10 @@ def test_reset_moves_bowl_and_tool_within_5_cm(env):
     for seed in range(6):
         env.reset(seed=seed)
         bowls.append(env.bowl_position[:2])
-        tools.append(env.tool_keypoints_world()["grasp"][:2])
-    for points, nominal in ((bowls, env.layout.bowl_xy), (tools, env.layout.grasp_xy)):
+        pos, rot = env.tool_pose()
+        near_x = float(np.min(env.tool.mesh.vertices @ rot[0] + pos[0]))  # the tool's near end
+        tools.append((near_x, env.tool_keypoints_world()["grasp"][1]))
+    for points, nominal in ((bowls, env.layout.bowl_xy), (tools, env.layout.tool_xy)):
         offsets = np.array(points) - np.asarray(nominal)
         assert np.all(np.abs(offsets) <= env.layout.placement_range / 2 + 1e-9)
         assert np.ptp(offsets[:, 0]) > 0.01  # it really varies

@@ -141,6 +141,7 @@ class ToolEnv(gym.Env, EzPickle):
         )
         self.is_tool_geom = np.zeros(self.model.ngeom, dtype=bool)  # lookup table by geom id
         self.is_tool_geom[self.tool_geom_ids] = True
+        self._hull_xy = np.asarray(self.tool.mesh.convex_hull.vertices)[:, :2]  # footprint
         self._kp_names = tuple(self.tool.keypoints)
         self._kp_local = np.array([self.tool.keypoints[k] for k in self._kp_names])  # (k, 3)
         self._obs_kp = np.array([self._kp_names.index("grasp"), self._kp_names.index("contact")])
@@ -204,6 +205,21 @@ class ToolEnv(gym.Env, EzPickle):
         )
         q[self._tool_qadr + 3 : self._tool_qadr + 7] = (np.cos(half), 0.0, 0.0, np.sin(half))
         self.data.qvel[self._tool_vadr : self._tool_vadr + 6] = 0.0
+
+    def near_end_anchor(self, yaw: float) -> np.ndarray:
+        """The tool-frame point (3,) [m] to place a tool by its near end, for ``yaw`` [rad].
+
+        Turned by ``yaw``, the point's x is the tool's least x (the end nearest a robot that
+        looks along +x) and its y is the ``grasp`` keypoint's: :meth:`place_tool` with it puts
+        the tool's near end at the drawn x and its grasp keypoint at the drawn y, whatever the
+        mesh's origin. A stick whose origin is its free end lands where its origin would.
+        """
+        c, s = np.cos(yaw), np.sin(yaw)
+        rot = np.array([[c, -s], [s, c]])
+        near_x = float(np.min(self._hull_xy @ rot[0]))
+        grasp_y = float(rot[1] @ self.tool.keypoints["grasp"][:2])
+        anchor = rot.T @ np.array([near_x, grasp_y])
+        return np.array([anchor[0], anchor[1], 0.0])
 
     def tool_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """Tool frame position (3,) [m] and rotation matrix (3, 3) in the world."""

@@ -68,7 +68,7 @@ def perturb_keypoints(tool: Tool, distance: float, rng: np.random.Generator, *,
     else:
         points = tool_surface_points(tool)
         axis = handle_axis(points, keypoints["grasp"])
-        centre = grasp_section(points, keypoints["grasp"], axis).centre
+        centre = grasp_section(points, keypoints["grasp"], axis, mesh=mesh).centre
         grasp = centre + distance * (1.0 if rng.random() < 0.5 else -1.0) * axis
     shift = {"contact": float(np.linalg.norm(contact - keypoints["contact"])),
              "grasp": float(np.linalg.norm(grasp - keypoints["grasp"])), "grasp_on": mode}

@@ -464,6 +464,23 @@ def zoo_long_spoon() -> Tool:
     return _tool("zoo_long_spoon", mesh, {**kps, "grasp": grasp}, 0.06, friction=0.8)
 
 
+
+@_zoo("paper_bowl", "scoop", True,
+      "a paper bowl 13 cm across and 4.5 cm deep with 2 mm walls, no handle, held by its rim "
+      "and dipped opening first like a cup")
+def zoo_paper_bowl() -> Tool:
+    def cone(r_bottom: float, r_top: float, height: float, z0: float) -> trimesh.Trimesh:
+        angles = np.linspace(0.0, 2.0 * np.pi, 64, endpoint=False)
+        ring = np.column_stack([np.cos(angles), np.sin(angles)])
+        rings = [np.column_stack([r * ring, np.full(64, z)])
+                 for r, z in ((r_bottom, z0), (r_top, z0 + height))]
+        return trimesh.convex.convex_hull(np.vstack(rings))
+
+    bowl = mk.subtract(cone(0.055, 0.065, 0.045, 0.0), cone(0.053, 0.063, 0.045, 0.002))
+    kps = {"grasp": (-0.064, 0.0, 0.045), "contact": (0.064, 0.0, 0.045)}
+    return _tool("zoo_paper_bowl", bowl, kps, 0.02, friction=0.7)
+
+
 # --- scoop: should fail
 
 @_zoo("spatula", "scoop", False,
@@ -528,11 +545,11 @@ def _platform_keypoints(size: Sequence[float], hollow: bool = False) -> dict[str
 
 
 @_zoo("step_box_scan", "reach", True,
-      "a 40 x 40 x 20 cm step box as a 20k-face scan with rounded edges, 1 mm noise, holes and "
+      "a 40 x 44 x 20 cm step box as a 20k-face scan with rounded edges, 1 mm noise, holes and "
       "no underside")
 def zoo_step_box_scan() -> Tool:
     name = "zoo_step_box_scan"
-    size = (0.40, 0.40, 0.20)
+    size = (0.40, 0.44, 0.20)
     mesh = mk.rounded_box(size, 0.015, center=(0.0, 0.0, 0.10))
     kps = _platform_keypoints(size, hollow=True)
     mesh = mk.scan(mesh, _rng(name), faces=20000, holes=5, hole_radius=0.015,

@@ -40,6 +40,11 @@ _SURFACE_SAMPLES = 3000  # even surface samples per tool
 _MAX_VERTICES = 3000  # mesh vertices added to them (corners of low-poly meshes); subsampled above
 _POINTS_CACHE: dict[str, np.ndarray] = {}
 _UP = np.array([0.0, 0.0, 1.0])
+# [m] the Panda hand, as far as a grasp section needs it: how wide the fingers open, how far
+# below the top of what they straddle their pads reach, and half a pad's width
+_FINGER_OPENING = 0.08
+_FINGER_LENGTH = 0.04
+_PAD_HALF_WIDTH = 0.01
 
 
 def tool_surface_points(tool) -> np.ndarray:
@@ -109,20 +114,37 @@ class GraspSection:
     offset: float
 
 
+def _slice_points(mesh: trimesh.Trimesh, origin: np.ndarray, normal: np.ndarray,
+                  step: float = 0.001) -> np.ndarray:
+    """Points (n, 3) [m] every ``step`` along the mesh's exact cross-section by a plane."""
+    segments = trimesh.intersections.mesh_plane(mesh, plane_normal=normal, plane_origin=origin)
+    if len(segments) == 0:
+        return np.zeros((0, 3))
+    start, end = segments[:, 0], segments[:, 1]
+    counts = np.maximum(1, np.ceil(np.linalg.norm(end - start, axis=1) / step)).astype(int)
+    t = np.concatenate([np.arange(c) / c for c in counts])
+    index = np.repeat(np.arange(len(segments)), counts)
+    return np.vstack([start[index] + t[:, None] * (end - start)[index], end])
+
+
 def grasp_section(points: np.ndarray, grasp: np.ndarray, axis: np.ndarray,
                   up: np.ndarray = _UP, pad: float = 0.01,
                   reach: float = 0.1, link: float = 0.012,
-                  max_depth: float = 0.015) -> GraspSection:
+                  max_depth: float = 0.015, min_depth: float = 0.005,
+                  mesh: trimesh.Trimesh | None = None) -> GraspSection:
     """The handle's cross-section through ``grasp``, perpendicular to ``axis``.
 
     Takes the surface samples within ``pad`` of the plane through ``grasp`` normal to the
-    axis, keeps the piece of them connected (samples closer than ``link``) to the one nearest
-    the keypoint, so another part of the tool crossing the plane nearby is ignored, and
-    returns the point between the fingers' contacts: at the height where the piece is widest
-    across the axis (a round handle's axis height; the middle of a flat handle's side), half
-    way across. A keypoint on the handle's top face, on its side or on its axis gives the same
+    axis that the fingers can reach (within their 8 cm opening, and 4 cm below the tool's top
+    at the keypoint: a cup's floor and far wall are out of reach), keeps the piece of them
+    connected (samples closer than ``link``, or three sample spacings) to the one nearest the
+    keypoint, so another part of the tool crossing the plane nearby is ignored, and returns
+    the point between the fingers' contacts: at the height where the piece is widest across
+    the axis (a round handle's axis height; the middle of a flat handle's side), half way
+    across. A keypoint on the handle's top face, on its side or on its axis gives the same
     centre. Where the piece is as wide near its top as further down (a cup's wall), the centre
-    stays within ``max_depth`` of its top, where a top-down pinch can reach it.
+    stays at the keypoint's height, but between ``min_depth`` and ``max_depth`` below the top,
+    where a top-down pinch can reach it and the pads cover it.
 
     Args:
         points: Surface samples (n, 3) [m].
@@ -132,7 +154,11 @@ def grasp_section(points: np.ndarray, grasp: np.ndarray, axis: np.ndarray,
         pad: Half thickness [m] of the slab of samples taken as the section.
         reach: Largest distance [m] of a section sample from the keypoint.
         link: Largest gap [m] between samples of one piece.
-        max_depth: Deepest the centre may lie below the section's top [m].
+        max_depth: Deepest the centre may lie below a wall's top [m].
+        min_depth: Least depth [m] of the centre below a wall's top.
+        mesh: The tool's mesh, same frame: if given, its exact cross-section by the plane is
+            used instead of the samples within ``pad`` of it (a large handle's samples can be
+            too sparse to outline it).
     """
     axis = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
     up = np.asarray(up, dtype=float)
@@ -141,24 +167,46 @@ def grasp_section(points: np.ndarray, grasp: np.ndarray, axis: np.ndarray,
         across = np.cross(up, [1.0, 0.0, 0.0] if abs(up[0]) < 0.9 else [0.0, 1.0, 0.0])
     across /= np.linalg.norm(across)
     vertical = np.cross(axis, across)
+    if mesh is not None:  # the exact cross-section, densely sampled
+        points = _slice_points(mesh, np.asarray(grasp, dtype=float), axis)
     rel = points - grasp
     slab = (np.abs(rel @ axis) <= pad) & (np.linalg.norm(rel, axis=1) <= reach)
     if np.count_nonzero(slab) < 3:
         return GraspSection(np.asarray(grasp, dtype=float).copy(), axis, 0.0, 0.0, 0.0)
     flat = np.column_stack([rel[slab] @ across, rel[slab] @ vertical])
-    piece = _connected(flat, int(np.argmin(np.linalg.norm(flat, axis=1))), link)
-    a, v = flat[piece, 0], flat[piece, 1]
+    spacing = float(np.median(cKDTree(flat).query(flat, k=2)[0][:, 1]))
+    link = max(link, 3.0 * spacing)  # sparse samples on a large section still link up
+    # What the fingers can reach: within their opening across, and their length below the
+    # tool's top at the keypoint (a cup's floor, 5 cm under its rim, and its far wall are not).
+    column = np.abs(flat[:, 0]) <= _PAD_HALF_WIDTH
+    top = flat[column, 1].max() if column.any() else flat[:, 1].max()
+    flat = flat[(np.abs(flat[:, 0]) <= _FINGER_OPENING) & (flat[:, 1] >= top - _FINGER_LENGTH)]
+    piece = flat[_connected(flat, int(np.argmin(np.linalg.norm(flat, axis=1))), link)]
+    a, v = piece[:, 0], piece[:, 1]
+    # The height: where the piece is widest (a round handle's axis, a flat handle's middle).
+    tol = max(0.0015, spacing)  # half height of a level: every level holds both sides
     levels = np.arange(v.min(), v.max() + 1e-9, 0.002)
-    widths = np.array([np.ptp(a[np.abs(v - z) <= 0.0015]) if np.any(np.abs(v - z) <= 0.0015)
+    widths = np.array([np.ptp(a[np.abs(v - z) <= tol]) if np.any(np.abs(v - z) <= tol)
                        else 0.0 for z in levels])
+    # The fingers come down from above: they cannot pass a level wider than their opening,
+    # so only the levels above the first such level (from the top) can be straddled.
+    full_width = float(widths.max())
+    blocked = np.nonzero(widths > _FINGER_OPENING)[0]
+    if len(blocked):
+        reachable = np.arange(len(levels)) > blocked.max()
+        if reachable.any():
+            levels, widths = levels[reachable], widths[reachable]
     wide = levels[widths >= widths.max() - 0.003]  # the levels as wide as the widest
-    mid_v = 0.5 * (wide.min() + wide.max())
-    if mid_v < v.max() - max_depth <= wide.max():
-        mid_v = v.max() - max_depth
+    band = v[np.min(np.abs(v[:, None] - wide[None, :]), axis=1) <= tol]
+    mid_v = 0.5 * (band.min() + band.max())  # a flat handle's sides: their exact middle
+    if mid_v < v.max() - max_depth <= band.max():
+        # A wall, as wide at its top as below: hold it at the keypoint's own height, kept
+        # between min_depth and max_depth below its top, where the pads cover it.
+        mid_v = float(np.clip(0.0, v.max() - max_depth, v.max() - min_depth))
     level = np.abs(v - mid_v) <= 0.003
     mid_a = 0.5 * (a[level].min() + a[level].max()) if level.any() else 0.5 * (a.min() + a.max())
     centre = grasp + mid_a * across + mid_v * vertical
-    return GraspSection(centre=centre, axis=axis, width=float(widths.max()),
+    return GraspSection(centre=centre, axis=axis, width=full_width,
                         height=float(np.ptp(v)), offset=float(np.hypot(mid_a, mid_v)))
 
 
@@ -177,7 +225,7 @@ def _connected(points: np.ndarray, seed: int, link: float) -> np.ndarray:
 
 
 def working_tip(points: np.ndarray, grasp: np.ndarray, contact: np.ndarray,
-                radius: float = 0.06) -> np.ndarray:
+                radius: float = 0.06, tie: float = 0.002) -> np.ndarray:
     """The far end (3,) [m] of the working part: of the surface samples within ``radius`` of
     the ``contact`` keypoint, the one furthest from ``grasp`` along grasp->contact.
 
@@ -189,13 +237,19 @@ def working_tip(points: np.ndarray, grasp: np.ndarray, contact: np.ndarray,
         grasp: Grasp point (3,) [m].
         contact: Contact keypoint (3,) [m].
         radius: Neighbourhood [m] of the contact keypoint searched.
+        tie: Samples this close [m] to the furthest one, along grasp->contact, count as
+            equally far.
     """
     direction = contact - grasp
     direction = direction / max(float(np.linalg.norm(direction)), 1e-9)
     near = points[np.linalg.norm(points - contact, axis=1) <= radius]
     if len(near) == 0:
         return np.asarray(contact, dtype=float).copy()
-    far = near[np.argmax((near - grasp) @ direction)]
+    reach = (near - grasp) @ direction
+    # A flat end face gives many points equally far out; of those (within ``tie``), the one
+    # nearest the keypoint, so the tip does not slide sideways along the face.
+    ties = near[reach >= reach.max() - tie]
+    far = ties[np.argmin(np.linalg.norm(ties - contact, axis=1))]
     return far if (far - grasp) @ direction > (contact - grasp) @ direction else contact.copy()
 
 

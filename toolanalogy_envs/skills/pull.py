@@ -305,7 +305,7 @@ class PullSkill(PandaSkill):
         # handle the keypoint was put (its axis, its top face, its side).
         section = grasp_section(self.points, tool.keypoints["grasp"],
                                 tool_rot.T @ np.cross(closing, [0.0, 0.0, 1.0]),
-                                up=tool_rot.T @ np.array([0.0, 0.0, 1.0]))
+                                up=tool_rot.T @ np.array([0.0, 0.0, 1.0]), mesh=tool.mesh)
         self.grasp_local = section.centre
         m["grasp_offset"] = section.offset  # [m] keypoint to the handle's centre line
         m["grasp_section_width"] = section.width  # [m] what the fingers straddle

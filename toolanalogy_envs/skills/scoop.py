@@ -106,9 +106,6 @@ class ScoopSkillConfig:
     dip_speed: float = 0.15  # [m/s] descent speed while searching for candy
     dig_depth: float = 0.05  # extra descent after the first tool-candy contact (floor permitting)
     floor_clearance: float = 0.008  # gap kept between the tool (and fingers) and the bowl
-    container_clearance: float = 0.015  # the same for a tool dipped past vertical (a container
-    # with its opening forward): wider than a candy (1.4 cm), because a candy caught between
-    # its blunt rim or body and the bowl wedges there and pries the tool out of the fingers
     # 5. scoop: turn while skimming the bowl, then lift while turning level
     scoop_time: float = 1.6
     scoop_angle: float = np.deg2rad(20.0)  # tool angle at the end of the skimming turn
@@ -392,7 +389,7 @@ class ScoopSkill(PandaSkill):
         points = tool_surface_points(tool)
         up = tool_rot.T @ np.array([0.0, 0.0, 1.0])
         along = tool_rot.T @ np.cross(closing, [0.0, 0.0, 1.0])
-        section = grasp_section(points, tool.keypoints["grasp"], along, up=up)
+        section = grasp_section(points, tool.keypoints["grasp"], along, up=up, mesh=tool.mesh)
         self._grasp_local = section.centre
         self._tip_local = working_tip(points, section.centre, tool.keypoints["contact"])
         metrics["grasp_offset"] = section.offset  # [m] keypoint to the fingers' centre
@@ -645,11 +642,6 @@ class ScoopSkill(PandaSkill):
         return float(betas[good[0]])
 
     # The steps ------------------------------------------------------------------------------
-    def _clearance(self) -> float:
-        """Gap [m] kept from the bowl while dipping and scooping, for the chosen dip angle."""
-        cfg = self.config
-        return cfg.container_clearance if self._dip_angle > np.pi / 2 else cfg.floor_clearance
-
     def _entry(self) -> np.ndarray:
         return self.env.bowl_position - self.config.entry_offset * self._heading()
 
@@ -680,7 +672,7 @@ class ScoopSkill(PandaSkill):
         self._measure_grasp()
         beta = self._dip_angle
         pivot = self._carried_pivot(beta)
-        bottom = self._lowest_pivot_height(pivot[:2], beta, self._clearance())
+        bottom = self._lowest_pivot_height(pivot[:2], beta, self.config.floor_clearance)
         top = float(pivot[2])
         travel = max(top - bottom, 1e-3)
 
@@ -731,7 +723,7 @@ class ScoopSkill(PandaSkill):
             lift = _smooth((s - cfg.turn_fraction) / (1.0 - cfg.turn_fraction))
             beta = beta0 + turn * (cfg.scoop_angle - beta0) - lift * cfg.scoop_angle
             xy = p0[:2] + cfg.scoop_sweep * turn * heading[:2]
-            skim = self._lowest_pivot_height(xy, beta, self._clearance())
+            skim = self._lowest_pivot_height(xy, beta, self.config.floor_clearance)
             held = max(skim, p0[2])  # the dip depth, unless the bowl pushes the tool up
             z = max(skim, (1.0 - lift) * held + lift * final_z)
             return self._tcp_for(np.array([xy[0], xy[1], z]), beta)

@@ -32,9 +32,10 @@ class PullLayout:
         puck_friction: Sliding friction coefficient of the puck (the table's is 0.6; MuJoCo
             uses the larger of the two).
         puck_center: Centre (x, y) [m] of the puck's placement square.
-        grasp_center: Centre (x, y) [m] of the placement square of the tool's ``grasp``
-            keypoint (the tool is placed by its grasp keypoint, so a mesh's origin does not
-            matter; the source stick's origin, its shaft's free end, lands 5 cm short of it).
+        tool_center: Centre (x, y) [m] of the tool's placement square: x is where its near end
+            (the point nearest the robot) lands, y where its ``grasp`` keypoint does, so a
+            mesh's origin does not matter (a stick with its origin at its free end, like the
+            source stick, lands with that origin there).
         tool_yaw: Tool yaw [rad] about z; 0 points the tool's x axis (its working end) along +x.
         placement_half_range: Half side [m] of both placement squares (10 cm squares).
     """
@@ -44,7 +45,7 @@ class PullLayout:
     puck_mass: float = 0.05
     puck_friction: float = 0.3
     puck_center: tuple[float, float] = (1.0, 0.0)
-    grasp_center: tuple[float, float] = (0.45, -0.30)
+    tool_center: tuple[float, float] = (0.40, -0.30)
     tool_yaw: float = 0.0
     placement_half_range: float = 0.05
 
@@ -93,8 +94,9 @@ class ToolPullEnv(PandaToolEnv):
     Menagerie force limits); the tool's weight is not.
 
     Tool frame convention: the tool rests on the table with its frame's z axis up; the env puts
-    its ``grasp`` keypoint at a drawn (x, y), turns it by ``PullLayout.tool_yaw`` and lowers it
-    until its lowest point touches the table, so where the mesh has its origin does not matter.
+    near end (the point nearest the robot) at a drawn x and its ``grasp`` keypoint at a drawn
+    y, turns it by ``PullLayout.tool_yaw`` and lowers it until its lowest point touches the
+    table, so where the mesh has its origin does not matter.
     For stick-like tools x runs from the grasp end to the working end. Any mesh in this
     convention works without code changes.
 
@@ -146,10 +148,11 @@ class ToolPullEnv(PandaToolEnv):
 
     ## Randomizations
     From ``self.np_random`` only: the puck centre uniformly in a 10 cm x 10 cm square around
-    (1.00, 0.00) m, so 0.95-1.05 m from the robot; the tool's ``grasp`` keypoint uniformly in a
-    10 cm square around (0.45, -0.30) m. The tool's yaw is fixed (0 rad), as in the paper's
-    pulling setup. The tool lies 0.2-0.4 m to the right of the puck's line, so it cannot touch
-    the puck at reset unless it is both longer than about 0.45 m and wider than about 0.2 m.
+    (1.00, 0.00) m, so 0.95-1.05 m from the robot; the tool's near end (x) and ``grasp``
+    keypoint (y) uniformly in a 10 cm square around (0.40, -0.30) m. The tool's yaw is fixed
+    (0 rad), as in the paper's pulling setup. The tool lies 0.2-0.4 m to the right of the
+    puck's line, so it cannot touch the puck at reset unless it is both longer than about
+    0.45 m and wider than about 0.2 m.
 
     ## Success
     ``info["is_success"]`` is True when all of these hold, and never in an unstable episode:
@@ -235,12 +238,12 @@ class ToolPullEnv(PandaToolEnv):
         rng = self.np_random
         h = lay.placement_half_range
         puck_xy = np.asarray(lay.puck_center) + rng.uniform(-h, h, size=2)
-        grasp_xy = np.asarray(lay.grasp_center) + rng.uniform(-h, h, size=2)
+        tool_xy = np.asarray(lay.tool_center) + rng.uniform(-h, h, size=2)
         q = self.data.qpos
         q[self._puck_qadr:self._puck_qadr + 3] = (puck_xy[0], puck_xy[1], lay.puck_half_height)
         q[self._puck_qadr + 3:self._puck_qadr + 7] = (1.0, 0.0, 0.0, 0.0)
         self.data.qvel[self._puck_vadr:self._puck_vadr + 6] = 0.0
-        self.place_tool(grasp_xy, lay.tool_yaw, 0.0, anchor=self.tool.keypoints["grasp"])
+        self.place_tool(tool_xy, lay.tool_yaw, 0.0, anchor=self.near_end_anchor(lay.tool_yaw))
         self._puck_start = np.array([puck_xy[0], puck_xy[1], lay.puck_half_height])
         self._held_ever = False
         self._held_since = np.inf

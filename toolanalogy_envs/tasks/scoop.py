@@ -40,9 +40,9 @@ class ScoopLayout:
     candy_mass: float = 0.002  # [kg] 2 g (sugar glass, ~1.4 g/cm^3)
     candy_friction: float = 0.6  # sliding friction coefficient of a candy
     candy_rolling_damping: float = 5e-7  # [N m s/rad] on each candy's rotational DOFs
-    grasp_xy: tuple[float, float] = (0.483, -0.22)  # [m] nominal place of the tool's grasp
-    # keypoint (the tool is placed by it, whatever its mesh's origin; the source spoon's
-    # origin, its handle's end, lands 6.3 cm short of it)
+    tool_xy: tuple[float, float] = (0.42, -0.22)  # [m] nominal place of the tool: x of its
+    # near end (the point nearest the robot), y of its grasp keypoint, whatever its mesh's
+    # origin (the source spoon's origin, the end of its handle, lands there)
     tool_yaw: float = 0.0  # [rad] nominal tool yaw: the head points away from the robot
     tool_yaw_range: float = 0.2  # [rad] full width of the uniform yaw noise
     placement_range: float = 0.05  # [m] full width of the uniform x and y placement noise
@@ -250,8 +250,8 @@ class ToolScoopEnv(PandaToolEnv):
     ## Randomizations
     From ``np_random`` at reset: the bowl and the tool each move uniformly over a 5 cm square
     around their nominal positions; the tool's yaw varies uniformly over 0.2 rad. The tool is
-    placed by its ``grasp`` keypoint (nominally at ``ScoopLayout.grasp_xy``), so where its mesh
-    has its origin does not matter.
+    placed by its near end (x, the point nearest the robot) and its ``grasp`` keypoint (y),
+    nominally at ``ScoopLayout.tool_xy``, so where its mesh has its origin does not matter.
 
     ## Success
     ``info["is_success"]`` holds when at least one candy meets all of:
@@ -299,10 +299,12 @@ class ToolScoopEnv(PandaToolEnv):
         # leave the tool there at its nominal rest pose, clear of the bowl, so that no tool
         # (however long) overlaps the pile and keeps it awake.
         lay = self.layout
-        grasp = self.tool.keypoints["grasp"]
+        hull = np.asarray(self.tool.mesh.convex_hull.vertices)
         c, s = np.cos(lay.tool_yaw), np.sin(lay.tool_yaw)
-        spec.body(TOOL_BODY).pos = [lay.grasp_xy[0] - (c * grasp[0] - s * grasp[1]),
-                                    lay.grasp_xy[1] - (s * grasp[0] + c * grasp[1]),
+        near_x = float(np.min(hull[:, 0] * c - hull[:, 1] * s))
+        grasp = self.tool.keypoints["grasp"]
+        spec.body(TOOL_BODY).pos = [lay.tool_xy[0] - near_x,
+                                    lay.tool_xy[1] - (s * grasp[0] + c * grasp[1]),
                                     self.tool.rest_height()]
         half = 0.5 * lay.tool_yaw
         spec.body(TOOL_BODY).quat = [float(np.cos(half)), 0.0, 0.0, float(np.sin(half))]
@@ -354,7 +356,7 @@ class ToolScoopEnv(PandaToolEnv):
         rng = self.np_random
         half = lay.placement_range / 2
         bowl = self._bowl_nominal + np.array([*rng.uniform(-half, half, size=2), 0.0])
-        grasp_xy = np.asarray(lay.grasp_xy) + rng.uniform(-half, half, size=2)
+        tool_xy = np.asarray(lay.tool_xy) + rng.uniform(-half, half, size=2)
         yaw = lay.tool_yaw + rng.uniform(-lay.tool_yaw_range / 2, lay.tool_yaw_range / 2)
         # The bowl is static, so it moves through the model; the candies' default pose
         # (qpos0) moves with it, and a second mj_resetData puts them to sleep there, exactly
@@ -368,7 +370,7 @@ class ToolScoopEnv(PandaToolEnv):
         self._bowl_pos = bowl
         self._episode += 1
         self._eval_cache = None
-        self.place_tool(grasp_xy, float(yaw), 0.0, anchor=self.tool.keypoints["grasp"])
+        self.place_tool(tool_xy, float(yaw), 0.0, anchor=self.near_end_anchor(float(yaw)))
 
     # ------------------------------------------------------------------ queries
     @property
