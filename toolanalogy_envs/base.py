@@ -8,7 +8,9 @@ its reward terms and its success test (see the hooks below).
 
 from __future__ import annotations
 
+import functools
 import time
+from collections import OrderedDict
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -17,10 +19,12 @@ import numpy as np
 from gymnasium.utils import EzPickle
 
 from toolanalogy_envs.camera import depth_to_points
+from toolanalogy_envs.distributions import ToolDistribution, tool_distribution
 from toolanalogy_envs.recording import FrameRecorder
 from toolanalogy_envs.robots import robot_spec
 from toolanalogy_envs.scene import TOOL_BODY, TOOL_JOINT, add_tool_body, tool_geom_prefix
 from toolanalogy_envs.tool import Tool
+from toolanalogy_envs.tool_observation import tool_geometry
 
 __all__ = ["ToolEnv", "resolve_tool"]
 
@@ -74,6 +78,8 @@ class ToolEnv(gym.Env, EzPickle):
         "render_fps": 25,
     }
     task_name: ClassVar[str] = ""
+    #: Values of ``start``: how an episode begins ("default": the task's own reset).
+    start_modes: ClassVar[tuple[str, ...]] = ("default",)
     source_tool: ClassVar[str] = ""
     robot: ClassVar[str] = ""
     timestep: ClassVar[float] = 0.002  # [s] physics step
@@ -84,7 +90,7 @@ class ToolEnv(gym.Env, EzPickle):
 
     def __init__(
         self,
-        tool: Tool | str | None = None,
+        tool: Any = None,
         tool_mass: float | None = None,
         render_mode: str | None = None,
         obs_mode: str = "state",
@@ -93,6 +99,9 @@ class ToolEnv(gym.Env, EzPickle):
         pointcloud_size: int = 1024,
         visual_meshes: bool | None = None,
         frame_skip: int | None = None,
+        start: str = "default",
+        tool_points: int = 0,
+        model_cache_size: int = 8,
     ) -> None:
         EzPickle.__init__(
             self,
@@ -105,6 +114,9 @@ class ToolEnv(gym.Env, EzPickle):
             pointcloud_size,
             visual_meshes,
             frame_skip,
+            start,
+            tool_points,
+            model_cache_size,
         )
         from toolanalogy_envs.errors import ToolError
 
@@ -115,19 +127,52 @@ class ToolEnv(gym.Env, EzPickle):
             )
         if obs_mode not in ("state", "pointcloud"):
             raise ToolError(f"obs_mode {obs_mode!r} is not supported; use 'state' or 'pointcloud'")
-        self.tool = resolve_tool(tool, self.source_tool, tool_mass)
+        if start not in self.start_modes:
+            raise ToolError(
+                f"start {start!r} is not available for {type(self).__name__}; use one of "
+                f"{list(self.start_modes)}{self._start_modes_note()}"
+            )
+        if int(tool_points) < 0 or int(model_cache_size) < 1:
+            raise ToolError(
+                f"tool_points must be >= 0 and model_cache_size >= 1, got {tool_points!r} and "
+                f"{model_cache_size!r}"
+            )
+        resolve = functools.partial(resolve_tool, default=self.source_tool, mass=tool_mass)
+        #: Where each episode's tool comes from (None: the one tool passed as ``tool``).
+        self.tool_source: ToolDistribution | None = tool_distribution(tool, self.task_name,
+                                                                      resolve)
+        self.tool = resolve(tool) if self.tool_source is None else self.tool_source.first()
         self.render_mode = render_mode
         self.obs_mode = obs_mode
+        self.start = start
+        self.tool_points = int(tool_points)
+        self.model_cache_size = int(model_cache_size)
+        self._resolve = resolve
         self.width, self.height = int(width), int(height)
         self.pointcloud_size = int(pointcloud_size)
         self.frame_skip = int(frame_skip or self.default_frame_skip)
-        visual = bool(render_mode) if visual_meshes is None else bool(visual_meshes)
+        self._visual = bool(render_mode) if visual_meshes is None else bool(visual_meshes)
 
         t0 = time.perf_counter()
-        self.spec = self._build_spec(visual)
+        self.spec = self._build_spec(self._visual)
         self.model = self.spec.compile()
         self.data = mujoco.MjData(self.model)
         self.build_time = time.perf_counter() - t0  # [s]
+        #: Compiled models by tool content hash, least recently used first (at most
+        #: ``model_cache_size``, the current one included).
+        self._models: OrderedDict[str, tuple[mujoco.MjSpec, mujoco.MjModel, mujoco.MjData]] = (
+            OrderedDict({self.tool.content_hash: (self.spec, self.model, self.data)})
+        )
+        self.rebuild_time = 0.0  # [s] of the last tool change (0: served from the cache)
+        self._renderer: mujoco.Renderer | None = None
+        self._recorder: FrameRecorder | None = None
+        self._unstable = False
+        self._bind_model()
+        self.action_space = self._make_action_space()
+        self.observation_space = self._make_observation_space()
+
+    def _bind_model(self) -> None:
+        """Look up the ids of the current model and tool (after a build or a tool change)."""
         self._tool_body = self.model.body(TOOL_BODY).id
         self._tool_qadr = self.model.jnt_qposadr[self.model.joint(TOOL_JOINT).id]
         self._tool_vadr = self.model.jnt_dofadr[self.model.joint(TOOL_JOINT).id]
@@ -144,9 +189,9 @@ class ToolEnv(gym.Env, EzPickle):
         self._kp_names = tuple(self.tool.keypoints)
         self._kp_local = np.array([self.tool.keypoints[k] for k in self._kp_names])  # (k, 3)
         self._obs_kp = np.array([self._kp_names.index("grasp"), self._kp_names.index("contact")])
-        self._renderer: mujoco.Renderer | None = None
-        self._recorder: FrameRecorder | None = None
-        self._unstable = False
+        self._tool_features = (
+            tool_geometry(self.tool, self.tool_points) if self.tool_points > 0 else None
+        )
         # Live views into MjData, looked up once: the stability check runs every physics step.
         self._qvel_view = self.data.qvel
         self._badqacc = self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC]
@@ -154,8 +199,10 @@ class ToolEnv(gym.Env, EzPickle):
         self._memo_time = -1.0
         self._cache_ids()
         mujoco.mj_forward(self.model, self.data)
-        self.action_space = self._make_action_space()
-        self.observation_space = self._make_observation_space()
+
+    def _start_modes_note(self) -> str:
+        """Why a start mode is missing, appended to the error; optional hook."""
+        return ""
 
     # ------------------------------------------------------------------ building
     def _build_spec(self, visual: bool) -> mujoco.MjSpec:
@@ -235,17 +282,68 @@ class ToolEnv(gym.Env, EzPickle):
 
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Start an episode; ``options={"tool": ...}`` holds that tool (a Tool, name or file)
+        in this episode instead of drawing one."""
         super().reset(seed=seed)
+        if options and options.get("tool") is not None:
+            self._use_tool(self._resolve(options["tool"]))
+        elif self.tool_source is not None:
+            self._use_tool(self.tool_source.sample(self.np_random))
         mujoco.mj_resetData(self.model, self.data)
         self._unstable = False
         self._memo_time = -1.0
         self._reset_robot()
         self._reset_task()
         mujoco.mj_forward(self.model, self.data)
+        start_info = {}
+        if self.start != "default":
+            start_info = self._start_episode(self.start)
+            mujoco.mj_forward(self.model, self.data)
         self._after_reset()
         obs = self._get_obs()
         info = self._get_info(self._evaluate())
+        info.update(start_info)
+        info.update(self._tool_info())
         return obs, info
+
+    def _use_tool(self, tool: Tool) -> None:
+        """Hold ``tool`` from now on: switch to its compiled model (built on first use).
+
+        Models are cached by the tool's content hash, at most ``model_cache_size`` of them
+        (least recently used dropped first), so a distribution over a few tools compiles each
+        once. :attr:`rebuild_time` [s] says what the change cost.
+        """
+        if tool is self.tool:
+            return
+        key = tool.content_hash
+        if key == self.tool.content_hash:
+            self.tool = tool  # the same geometry, mass and keypoints under another name
+            return
+        t0 = time.perf_counter()
+        self.tool = tool
+        built = self._models.pop(key, None)
+        if built is None:
+            spec = self._build_spec(self._visual)
+            model = spec.compile()
+            built = (spec, model, mujoco.MjData(model))
+        self._models[key] = built
+        while len(self._models) > self.model_cache_size:
+            self._models.popitem(last=False)
+        self.spec, self.model, self.data = built
+        if self._renderer is not None:  # a renderer belongs to one model
+            self._renderer.close()
+            self._renderer = None
+        self._bind_model()
+        self.rebuild_time = time.perf_counter() - t0
+
+    def _tool_info(self) -> dict[str, Any]:
+        """The episode's tool: its name and the first 12 hex digits of its content hash."""
+        return {"tool": self.tool.name, "tool_hash": self.tool.content_hash[:12]}
+
+    def _start_episode(self, mode: str) -> dict[str, Any]:
+        """Bring the reset scene into the ``mode`` start (not "default"); returns facts for
+        the reset info. Hook of the envs that list more than one of :attr:`start_modes`."""
+        raise NotImplementedError
 
     def _reset_robot(self) -> None:
         """Put the robot in its home pose; optional hook."""
@@ -269,6 +367,7 @@ class ToolEnv(gym.Env, EzPickle):
         reward = float(sum(terms.values()))
         info = self._get_info(evaluation)
         info["reward_terms"] = terms
+        info.update(self._tool_info())
         terminated = bool(self._unstable or evaluation.get("failed", False))
         obs = self._get_obs()
         if self.render_mode is not None:
@@ -377,9 +476,11 @@ class ToolEnv(gym.Env, EzPickle):
     def _state_obs(self) -> np.ndarray:
         kps = self._keypoints_world_array()[self._obs_kp].ravel()
         body = self._tool_body
-        obs = np.concatenate(
-            [self._robot_obs(), self.data.xpos[body], self.data.xquat[body], kps, self._task_obs()]
-        )
+        parts = [self._robot_obs(), self.data.xpos[body], self.data.xquat[body], kps,
+                 self._task_obs()]
+        if self._tool_features is not None:
+            parts.append(self._tool_features)
+        obs = np.concatenate(parts)
         if not np.isfinite(obs).all():  # only after a blow-up; keep observations finite
             obs = np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0)
         return obs

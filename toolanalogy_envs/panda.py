@@ -130,6 +130,7 @@ class PandaToolEnv(ToolEnv):
     """
 
     robot: ClassVar[str] = "panda"
+    start_modes: ClassVar[tuple[str, ...]] = ("default", "tool_in_hand")
     table_half: ClassVar[tuple[float, float, float]] = _TABLE_HALF
     table_center: ClassVar[tuple[float, float, float]] = _TABLE_CENTER
 
@@ -212,9 +213,25 @@ class PandaToolEnv(ToolEnv):
         self.data.ctrl[self._grip_act] = GRIPPER_CTRL_OPEN
 
     def _after_reset(self) -> None:
-        self._grip_cmd = 1.0
+        # The rate-limited RL gripper command starts where the gripper is: open after the
+        # default reset, closed on the tool after a tool_in_hand start.
+        self._grip_cmd = float(self.data.ctrl[self._grip_act]) / GRIPPER_CTRL_OPEN
         self._target_pos = self.data.site_xpos[self._tcp].copy()
         mujoco.mju_mat2Quat(self._target_quat, self.data.site_xmat[self._tcp])
+
+    def _start_episode(self, mode: str) -> dict:
+        """``start="tool_in_hand"``: the task skill's own grasp closes the fingers on the tool
+        and lifts it (physics only, nothing welded); the episode starts from that state.
+
+        Returns ``{"tool_in_hand": both fingers on the tool after the lift}``. A tool the
+        grasp cannot hold (too thick, too heavy) starts the episode where the grasp left it.
+        """
+        self._grasp_at_start()
+        return {"tool_in_hand": bool(self.tool_in_gripper())}
+
+    def _grasp_at_start(self) -> None:
+        """Grasp and lift the tool with the task skill's grasp; hook of each Panda task."""
+        raise NotImplementedError
 
     # ------------------------------------------------------------------ action
     def _make_action_space(self) -> gym.Space:

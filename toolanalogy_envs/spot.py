@@ -204,6 +204,10 @@ class SpotToolEnv(ToolEnv):
 
     robot: ClassVar[str] = "spot_arm"
 
+    def _start_modes_note(self) -> str:
+        return (" (Spot's tool is a platform it stands on: every episode already starts with "
+                "the platform placed and Spot on it)")
+
     # ------------------------------------------------------------------ building
     def _edit_robot(self, spec: mujoco.MjSpec) -> None:
         _add_grasp_site(spec)

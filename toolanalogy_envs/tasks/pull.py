@@ -365,6 +365,12 @@ class ToolPullEnv(PandaToolEnv):
         outside = radius - self.reach_radius
         return f"{where}, {outside * 100:.0f} cm outside the reach line"
 
+    def _grasp_at_start(self) -> None:
+        """The skill's grasp-and-lift (``start="tool_in_hand"``): 12 cm above the grasp."""
+        skill = self.make_skill()
+        skill.metrics = {"descent_blocked": False}
+        skill._grasp_and_lift(skill.metrics)
+
     # ------------------------------------------------------------------ skill
     def make_skill(self):
         """The paper's keypoint controller for this task (:class:`PullSkill`)."""

@@ -523,6 +523,13 @@ class ToolScoopEnv(PandaToolEnv):
         return (f"up to {most} candies were on the tool during the scoop, none stayed on it "
                 f"above the rim ({above} above the rim in all)")
 
+    def _grasp_at_start(self) -> None:
+        """The skill's grasp and lift (``start="tool_in_hand"``)."""
+        skill = self.make_skill()
+        skill._phase = "grasp"
+        skill.metrics = {}
+        skill._grasp(skill.metrics)
+
     def make_skill(self):
         """The paper's scoop controller (:class:`~toolanalogy_envs.skills.scoop.ScoopSkill`)."""
         from toolanalogy_envs.skills.scoop import ScoopSkill
