@@ -174,3 +174,35 @@ def test_sb3_ppo_runs_512_steps(env_id):
     model.learn(total_timesteps=512)
     assert model.num_timesteps >= 512
     env.close()
+
+
+def _option_cases() -> list:
+    """Every RL option on every env it applies to: a tool list with the tool-geometry
+    observation, and the tool_in_hand start where the env offers it."""
+    from toolanalogy_envs.objects import tool_names
+    from toolanalogy_envs.registration import task_spec
+
+    cases = []
+    for env_id in ENV_IDS:
+        spec = task_spec(env_id)
+        tools = [spec.source_tool, tool_names(task=spec.name, role="zoo")[0]]
+        cases.append((env_id, {"tool": tools, "tool_points": 8}))
+        cls = gym.registry[env_id].entry_point
+        module, name = cls.split(":")
+        if "tool_in_hand" in getattr(__import__(module, fromlist=[name]), name).start_modes:
+            cases.append((env_id, {"start": "tool_in_hand"}))
+    return cases
+
+
+@pytest.mark.parametrize(("env_id", "kwargs"), _option_cases(),
+                         ids=lambda v: v if isinstance(v, str) else ",".join(sorted(v)))
+def test_check_env_passes_with_the_rl_options(env_id, kwargs):
+    env = gym.make(env_id, **kwargs)
+    check_env(env.unwrapped, skip_render_check=True)
+    clone = pickle.loads(pickle.dumps(env))
+    obs_a, info_a = env.reset(seed=4)
+    obs_b, info_b = clone.reset(seed=4)
+    np.testing.assert_array_equal(obs_a, obs_b)
+    assert info_a["tool"] == info_b["tool"]
+    env.close()
+    clone.close()

@@ -8,6 +8,7 @@ its reward terms and its success test (see the hooks below).
 
 from __future__ import annotations
 
+import copy
 import functools
 import time
 from collections import OrderedDict
@@ -154,16 +155,16 @@ class ToolEnv(gym.Env, EzPickle):
         self._visual = bool(render_mode) if visual_meshes is None else bool(visual_meshes)
 
         t0 = time.perf_counter()
-        self.spec = self._build_spec(self._visual)
-        self.model = self.spec.compile()
+        self.mj_spec = self._build_spec(self._visual)  # (env.spec is Gymnasium's EnvSpec)
+        self.model = self.mj_spec.compile()
         self.data = mujoco.MjData(self.model)
         self.build_time = time.perf_counter() - t0  # [s]
-        #: Compiled models by tool content hash, least recently used first (at most
-        #: ``model_cache_size``, the current one included).
-        self._models: OrderedDict[str, tuple[mujoco.MjSpec, mujoco.MjModel, mujoco.MjData]] = (
-            OrderedDict({self.tool.content_hash: (self.spec, self.model, self.data)})
+        #: Compiled models by tool content hash, as compiled (before any reset edited them),
+        #: least recently used first; at most ``model_cache_size``, the current tool's included.
+        self._models: OrderedDict[str, tuple[mujoco.MjSpec, mujoco.MjModel]] = OrderedDict(
+            {self.tool.content_hash: (self.mj_spec, copy.copy(self.model))}
         )
-        self.rebuild_time = 0.0  # [s] of the last tool change (0: served from the cache)
+        self.rebuild_time = 0.0  # [s] the last tool change took (0 before the first)
         self._renderer: mujoco.Renderer | None = None
         self._recorder: FrameRecorder | None = None
         self._unstable = False
@@ -206,12 +207,18 @@ class ToolEnv(gym.Env, EzPickle):
 
     # ------------------------------------------------------------------ building
     def _build_spec(self, visual: bool) -> mujoco.MjSpec:
-        spec = robot_spec(self.robot, visual=visual)
-        spec.option.timestep = self.timestep
-        spec.visual.global_.offwidth = max(self.width, 640)
-        spec.visual.global_.offheight = max(self.height, 480)
-        self._edit_robot(spec)
-        self._add_fixtures(spec)
+        """The scene's spec with :attr:`tool` in it: a copy of the tool-free scene (robot,
+        options, fixtures; built once per env) plus the tool body."""
+        scene = self.__dict__.get("_scene_spec")
+        if scene is None:
+            scene = robot_spec(self.robot, visual=visual)
+            scene.option.timestep = self.timestep
+            scene.visual.global_.offwidth = max(self.width, 640)
+            scene.visual.global_.offheight = max(self.height, 480)
+            self._edit_robot(scene)
+            self._add_fixtures(scene)
+            self._scene_spec = scene
+        spec = scene.copy()
         add_tool_body(spec, self.tool, torsional_friction=self.tool_torsional_friction)
         return spec
 
@@ -309,9 +316,10 @@ class ToolEnv(gym.Env, EzPickle):
     def _use_tool(self, tool: Tool) -> None:
         """Hold ``tool`` from now on: switch to its compiled model (built on first use).
 
-        Models are cached by the tool's content hash, at most ``model_cache_size`` of them
-        (least recently used dropped first), so a distribution over a few tools compiles each
-        once. :attr:`rebuild_time` [s] says what the change cost.
+        Compiled models are cached by the tool's content hash, at most ``model_cache_size``
+        of them (least recently used dropped first), so a distribution over a few tools
+        compiles each once; a change back to a cached tool copies its model and makes new
+        MjData. :attr:`rebuild_time` [s] says what the last change cost.
         """
         if tool is self.tool:
             return
@@ -324,12 +332,14 @@ class ToolEnv(gym.Env, EzPickle):
         built = self._models.pop(key, None)
         if built is None:
             spec = self._build_spec(self._visual)
-            model = spec.compile()
-            built = (spec, model, mujoco.MjData(model))
+            built = (spec, spec.compile())
         self._models[key] = built
         while len(self._models) > self.model_cache_size:
             self._models.popitem(last=False)
-        self.spec, self.model, self.data = built
+        # Tasks edit their model at reset (a bowl's pose, damping): each episode gets a fresh
+        # copy of the model as compiled, so no episode depends on the ones before it.
+        self.mj_spec, self.model = built[0], copy.copy(built[1])
+        self.data = mujoco.MjData(self.model)
         if self._renderer is not None:  # a renderer belongs to one model
             self._renderer.close()
             self._renderer = None
