@@ -5,10 +5,14 @@ Prints, per registered env:
     (target: overhead <= 1.15x);
   * the build time of an env for a new tool: cold (its convex hulls not yet cached, CoACD runs)
     and warm (hulls cached; target <= 15 ms);
-  * the wall time of one skill rollout (targets: pull <= 0.5 s, scoop and reach <= 1 s).
+  * the wall time of one skill rollout (targets: pull <= 0.5 s, scoop and reach <= 1 s);
+  * for RL: a tool change at reset (a tool distribution), first use (spec + compile) and from
+    the model cache, beside the warm gym.make build of the first table; the reset cost of
+    each start mode; vector-env throughput (env steps/s) with N sync and async sub-envs.
 
 Usage:
     python benchmarks/env_speed.py [--envs ToolPull-v0,...] [--steps 300] [--rollouts 3]
+        [--rebuilds 10] [--vector-envs 1,2,4] [--vector-steps 200]
 """
 
 from __future__ import annotations
@@ -115,6 +119,72 @@ def _rollout_time(env_id: str, n: int) -> tuple[float, float]:
     return statistics.median(times), wins / n
 
 
+def _second_tool(env_id: str) -> str:
+    """A registered tool of the task other than its source tool (its first zoo tool)."""
+    from toolanalogy_envs.objects import tool_names
+    from toolanalogy_envs.registration import task_spec
+
+    return tool_names(task=task_spec(env_id).name, role="zoo")[0]
+
+
+def _rebuild_times(env_id: str, repeats: int) -> tuple[float, float]:
+    """Median tool change at reset [s]: compiled anew (cache of 1), and from the cache."""
+    import gymnasium as gym
+
+    from toolanalogy_envs.registration import task_spec
+
+    tools = [task_spec(env_id).source_tool, _second_tool(env_id)]
+    medians = []
+    for cache in (1, 8):
+        env = gym.make(env_id, tool=tools, model_cache_size=cache).unwrapped
+        times = []
+        for i in range(repeats + 2):
+            env.reset(seed=i, options={"tool": tools[i % 2]})
+            if i >= 2:  # the first two changes warm the tools' own caches (hulls, inertia)
+                times.append(env.rebuild_time)
+        env.close()
+        medians.append(statistics.median(times))
+    return medians[0], medians[1]
+
+
+def _reset_times(env_id: str, repeats: int) -> dict[str, float]:
+    """Median reset wall time [s] per start mode of the env."""
+    import gymnasium as gym
+
+    out = {}
+    env = gym.make(env_id)
+    modes = env.unwrapped.start_modes
+    env.close()
+    for mode in modes:
+        env = gym.make(env_id, start=mode)
+        env.reset(seed=0)
+        times = []
+        for seed in range(1, repeats + 1):
+            t0 = time.perf_counter()
+            env.reset(seed=seed)
+            times.append(time.perf_counter() - t0)
+        env.close()
+        out[mode] = statistics.median(times)
+    return out
+
+
+def _vector_rate(env_id: str, n: int, mode: str, steps: int) -> float:
+    """Env steps per second of ``gym.make_vec`` with ``n`` sub-envs and random actions."""
+    import gymnasium as gym
+
+    envs = gym.make_vec(env_id, num_envs=n, vectorization_mode=mode)
+    envs.reset(seed=0)
+    envs.action_space.seed(0)
+    for _ in range(5):
+        envs.step(envs.action_space.sample())
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        envs.step(envs.action_space.sample())
+    rate = steps * n / (time.perf_counter() - t0)
+    envs.close()
+    return rate
+
+
 def main(argv: list[str] | None = None) -> None:
     import toolanalogy_envs as te
 
@@ -125,6 +195,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--steps", type=int, default=300, help="control steps timed per env")
     parser.add_argument("--builds", type=int, default=10, help="warm builds timed per env")
     parser.add_argument("--rollouts", type=int, default=3, help="skill rollouts timed per env")
+    parser.add_argument("--rebuilds", type=int, default=10,
+                        help="tool changes at reset and resets timed per env (0: skip)")
+    parser.add_argument("--vector-envs", default="1,2,4",
+                        help="sub-env counts for the vector-env rate ('' to skip)")
+    parser.add_argument("--vector-steps", type=int, default=200,
+                        help="vector steps timed per count and mode")
     args = parser.parse_args(argv)
     print(
         f"{'env':14s} {'step [us]':>10s} {'raw [us]':>9s} {'overhead':>9s} "
@@ -143,6 +219,25 @@ def main(argv: list[str] | None = None) -> None:
     print(
         "targets: overhead <= 1.15x; warm build <= 15 ms; rollout <= 0.5 s (pull), <= 1 s (others)"
     )
+    env_ids = [e for e in args.envs.split(",") if e]
+    if args.rebuilds > 0:
+        print(f"\n{'env':14s} {'change new [ms]':>16s} {'change cached [ms]':>19s} "
+              f"{'reset per start mode [ms]'}")
+        for env_id in env_ids:
+            fresh, cached = _rebuild_times(env_id, args.rebuilds)
+            resets = _reset_times(env_id, max(3, args.rebuilds // 2))
+            modes = ", ".join(f"{m} {t * 1e3:.1f}" for m, t in resets.items())
+            print(f"{env_id:14s} {fresh * 1e3:16.1f} {cached * 1e3:19.1f} {modes}", flush=True)
+        print("a tool change at reset: compiled anew (target <= 15 ms), or from the model cache")
+    counts = [int(c) for c in args.vector_envs.split(",") if c]
+    if counts:
+        print(f"\n{'env':14s} {'mode':6s} " + " ".join(f"{f'{n} envs':>10s}" for n in counts)
+              + "   [env steps/s, random actions]")
+        for env_id in env_ids:
+            for mode in ("sync", "async"):
+                rates = [_vector_rate(env_id, n, mode, args.vector_steps) for n in counts]
+                print(f"{env_id:14s} {mode:6s} " + " ".join(f"{r:10.0f}" for r in rates),
+                      flush=True)
 
 
 if __name__ == "__main__":

@@ -164,7 +164,7 @@ class ToolEnv(gym.Env, EzPickle):
         self._models: OrderedDict[str, tuple[mujoco.MjSpec, mujoco.MjModel]] = OrderedDict(
             {self.tool.content_hash: (self.mj_spec, copy.copy(self.model))}
         )
-        self.rebuild_time = 0.0  # [s] the last tool change took (0 before the first)
+        self.rebuild_time = 0.0  # [s] the tool change at the last reset took (0: none)
         self._renderer: mujoco.Renderer | None = None
         self._recorder: FrameRecorder | None = None
         self._unstable = False
@@ -292,6 +292,7 @@ class ToolEnv(gym.Env, EzPickle):
         """Start an episode; ``options={"tool": ...}`` holds that tool (a Tool, name or file)
         in this episode instead of drawing one."""
         super().reset(seed=seed)
+        self.rebuild_time = 0.0
         if options and options.get("tool") is not None:
             self._use_tool(self._resolve(options["tool"]))
         elif self.tool_source is not None:
@@ -319,7 +320,7 @@ class ToolEnv(gym.Env, EzPickle):
         Compiled models are cached by the tool's content hash, at most ``model_cache_size``
         of them (least recently used dropped first), so a distribution over a few tools
         compiles each once; a change back to a cached tool copies its model and makes new
-        MjData. :attr:`rebuild_time` [s] says what the last change cost.
+        MjData. :attr:`rebuild_time` [s] says what the change cost.
         """
         if tool is self.tool:
             return

@@ -47,6 +47,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                              "default: the task's source tool")
     parser.add_argument("--tool-points", type=int, default=0,
                         help="tool-geometry points appended to the observation (0: none)")
+    parser.add_argument("--max-episode-steps", type=int, default=None,
+                        help="time limit per episode (default: the env's, 250 for pull)")
     parser.add_argument("--envs", type=int, default=4, help="parallel envs")
     parser.add_argument("--vec", choices=("subproc", "dummy"), default="subproc",
                         help="SB3 vector env: one process per env, or all in this one")
@@ -74,6 +76,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def env_kwargs(args: argparse.Namespace) -> dict:
     kwargs: dict = {"start": args.start, "tool_points": args.tool_points}
+    if args.max_episode_steps:
+        kwargs["max_episode_steps"] = args.max_episode_steps
     if args.tool:
         kwargs["tool"] = args.tool.split(",") if "," in args.tool else args.tool
     return kwargs
