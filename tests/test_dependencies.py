@@ -6,7 +6,10 @@ import pathlib
 import re
 import subprocess
 import sys
-import tomllib
+
+import pytest
+
+tomllib = pytest.importorskip("tomllib", reason="needs Python 3.11's tomllib")
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 PACKAGES = ("toolanalogy_envs", "toolanalogy_reasoner")

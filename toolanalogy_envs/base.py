@@ -1,8 +1,8 @@
 """ToolEnv: the shared MuJoCo base of every ToolAnalogy task.
 
 The base owns what all tasks share: building the MjSpec (robot + fixtures + tool), the seeded
-reset, stepping with instability detection, keypoints in the world frame, headless rendering and
-point clouds. A task subclass supplies only its fixtures, its randomisation, its observation,
+reset (with the episode's tool drawn from a tool distribution, and start modes), stepping with
+instability detection, keypoints in the world frame, headless rendering and point clouds. A task subclass supplies only its fixtures, its randomisation, its observation,
 its reward terms and its success test (see the hooks below).
 """
 
@@ -71,7 +71,14 @@ class ToolEnv(gym.Env, EzPickle):
         ``_evaluate()``: a dict with at least ``is_success`` (bool) and task metrics.
         ``_reward_terms(evaluation)``: ``{term: value}``, summed into the reward.
         ``make_skill()``: the task's keypoint controller (used by :func:`rollout`).
+        ``_start_episode(mode)``: optional, for envs whose :attr:`start_modes` list more
+            than ``"default"``; turns the reset scene into that start.
     Per-robot bases add the action space (``_apply_action``) and proprioception.
+
+    A tool distribution (``tool=`` a list, a set name or a callable; see
+    :mod:`toolanalogy_envs.distributions`) draws each episode's tool at reset and switches to
+    its compiled model (:meth:`_use_tool`); a task never sees the change except through
+    :attr:`tool` and the ids :meth:`_cache_ids` looks up again.
     """
 
     metadata: ClassVar[dict[str, Any]] = {

@@ -36,9 +36,9 @@ def main(argv: list[str] | None = None) -> None:
         obs, *_ = env.step(env.action_space.sample())
     cloud = obs["pointcloud"]
     tool = env.unwrapped.pointcloud(None, tool_only=True)
-    print(f"cloud {cloud.shape} {cloud.dtype}: x {cloud[:, 0].min():.2f}..{cloud[:, 0].max():.2f} m,"
-          f" z {cloud[:, 2].min():.2f}..{cloud[:, 2].max():.2f} m; {len(tool)} pixels see "
-          f"the tool {info['tool']!r}")
+    lo, hi = cloud.min(axis=0), cloud.max(axis=0)
+    print(f"cloud {cloud.shape} {cloud.dtype}: x {lo[0]:.2f}..{hi[0]:.2f} m, z {lo[2]:.2f}.."
+          f"{hi[2]:.2f} m; {len(tool)} pixels see the tool {info['tool']!r}")
     if args.plot is not None:
         import matplotlib
 

@@ -15,6 +15,7 @@ import argparse
 
 import gymnasium as gym
 import numpy as np
+
 import toolanalogy_envs as te
 
 

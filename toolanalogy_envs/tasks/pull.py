@@ -176,7 +176,8 @@ class ToolPullEnv(PandaToolEnv):
 
     ## Arguments
     ``gym.make("ToolPull-v0", tool=None, tool_mass=None, render_mode=None, obs_mode="state",
-    width=320, height=240, pointcloud_size=1024, visual_meshes=None, frame_skip=None)``:
+    width=320, height=240, pointcloud_size=1024, visual_meshes=None, frame_skip=None,
+    start="default", tool_points=0, model_cache_size=8)``:
 
     * ``tool``: a :class:`~toolanalogy_envs.Tool`, a registered tool name, or a tool file path;
       None uses the source tool ``hockey_stick``;
@@ -185,7 +186,20 @@ class ToolPullEnv(PandaToolEnv):
     * ``obs_mode``: ``"state"`` or ``"pointcloud"``;
     * ``width``, ``height``: render size [px]; ``pointcloud_size``: points per observation;
     * ``visual_meshes``: keep the robot's visual meshes (default: only when rendering);
-    * ``frame_skip``: physics steps per control step (default 20).
+    * ``frame_skip``: physics steps per control step (default 20);
+    * ``start``: ``"default"`` (above) or ``"tool_in_hand"``: during reset the task skill's
+      own grasp closes the fingers on the tool and lifts it (friction only, no weld);
+      ``info["tool_in_hand"]`` says whether both fingers hold it;
+    * ``tool_points``: n > 0 appends the held tool's geometry to the state observation (9 + 3n
+      values: keypoints, bounding box, n surface points, tool frame, from ``grasp``; see
+      :mod:`toolanalogy_envs.tool_observation`); 0 (default) leaves the observation as above;
+    * ``model_cache_size``: compiled models kept for a tool distribution (default 8).
+
+    ``tool`` may also be a distribution (:mod:`toolanalogy_envs.distributions`): a list of tools,
+    a built-in set (``"source"``, ``"variants"``, ``"library"``, ``"zoo"``: the task's registered
+    tools of that role) or a callable ``(np_random) -> Tool``; each reset draws the episode's tool
+    from ``np_random`` (``reset(options={"tool": ...})`` picks one) and ``info["tool"]`` names it.
+    The spaces are the same for every tool.
 
     The keypoint skill (the paper's controller) is ``env.unwrapped.make_skill()``; see
     :class:`~toolanalogy_envs.skills.pull.PullSkill` and :func:`toolanalogy_envs.rollout`.

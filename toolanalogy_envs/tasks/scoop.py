@@ -276,9 +276,11 @@ class ToolScoopEnv(PandaToolEnv):
     simulation becomes unstable (``info["unstable"] = True``).
 
     ## Arguments
-    ``tool`` (Tool | str | None), ``tool_mass`` [kg] override, ``render_mode``
-    (``"rgb_array"``, ``"depth_array"``), ``obs_mode`` (``"state"``, ``"pointcloud"``),
-    ``width``, ``height``, ``pointcloud_size``, ``visual_meshes``, ``frame_skip``.
+    ``tool`` (Tool | str | None | a distribution), ``tool_mass`` [kg] override,
+    ``render_mode`` (``"rgb_array"``, ``"depth_array"``), ``obs_mode`` (``"state"``,
+    ``"pointcloud"``), ``width``, ``height``, ``pointcloud_size``, ``visual_meshes``,
+    ``frame_skip``, ``start`` (``"default"`` or ``"tool_in_hand"``), ``tool_points``,
+    ``model_cache_size``: as for ``ToolPull-v0``.
 
     ## Version History
     * v0: initial version.
