@@ -79,3 +79,7 @@ def test_train_ppo(tmp_path):
     assert after[:len(before)] == before and len(after) > len(before)
     assert int(after[-1].split(",")[0]) > 256
     assert (out_dir / "learning_curve.png").stat().st_size > 10_000
+    _run("train_ppo.py", *quick, "--eval-only", "--eval-episodes", "2", cwd=tmp_path)
+    evaluation = json.loads((out_dir / "eval.json").read_text())
+    assert evaluation["env_steps"] >= 384
+    assert evaluation["episodes"] >= 2 and set(evaluation["reward_terms"]) >= {"place", "pull"}

@@ -181,20 +181,12 @@ class PandaToolEnv(ToolEnv):
         self._ctrl_lo = m.actuator_ctrlrange[self._arm_act, 0]
         self._ctrl_hi = m.actuator_ctrlrange[self._arm_act, 1]
         self.table_geom = m.geom("table_top").id
-        self.finger_geom_ids = np.array(
-            [
-                g
-                for g in range(m.ngeom)
-                if m.body(m.geom_bodyid[g]).name in ("left_finger", "right_finger")
-            ]
-        )
-        self.robot_geom_ids = np.array(
-            [
-                g
-                for g in range(m.ngeom)
-                if m.geom_bodyid[g] != 0
-                and m.body(m.geom_bodyid[g]).rootid == m.body("link0").rootid
-            ]
+        # Geoms by body, looked up on the id arrays (a tool change runs this again).
+        fingers = [m.body(name).id for name in ("left_finger", "right_finger")]
+        self.finger_geom_ids = np.flatnonzero(np.isin(m.geom_bodyid, fingers))
+        root = m.body_rootid[m.body("link0").id]
+        self.robot_geom_ids = np.flatnonzero(
+            (m.geom_bodyid != 0) & (m.body_rootid[m.geom_bodyid] == root)
         )
         self._jac = np.zeros((6, m.nv))
         self._err6 = np.zeros(6)

@@ -11,7 +11,8 @@ env's docstring and docs/rl.md). Everything is written to ``--out``:
 * ``model.zip``, ``vecnormalize.pkl``: a checkpoint every ``--checkpoint-every`` env steps
   (``--resume`` continues from it);
 * ``learning_curve.png``: success rate and return against env steps, redrawn at every
-  checkpoint; ``eval.json``: the final policy's deterministic success rate.
+  checkpoint; ``eval.json``: the final policy's deterministic return, success rate and
+  reward terms (``--eval-only`` evaluates a checkpoint again).
 
 Example (the committed curve, docs/rl.md):
     nice -n 10 python docs/examples/train_ppo.py --task pull --start tool_in_hand \\
@@ -71,6 +72,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                         help="episodes in the plot's moving average")
     parser.add_argument("--out", type=pathlib.Path, required=True, help="output folder")
     parser.add_argument("--resume", action="store_true", help="continue from --out's checkpoint")
+    parser.add_argument("--eval-only", action="store_true",
+                        help="only evaluate --out's checkpoint (writes eval.json)")
     return parser.parse_args(argv)
 
 
@@ -96,17 +99,25 @@ def make_envs(args: argparse.Namespace, seed: int):
 
 
 def run_episodes(venv, n: int, policy) -> dict:
-    """Mean return and success rate over ``n`` episodes of ``policy(obs) -> actions``."""
-    returns, successes = [], []
+    """Over ``n`` episodes of ``policy(obs) -> actions``: mean return, success rate, and each
+    reward term's mean sum per episode (what the return is made of)."""
+    returns, successes, terms = [], [], []
+    running = [{} for _ in range(venv.num_envs)]
     obs = venv.reset()
     while len(returns) < n:
         obs, _, dones, infos = venv.step(policy(obs))
-        for done, info in zip(dones, infos, strict=True):
+        for i, (done, info) in enumerate(zip(dones, infos, strict=True)):
+            for key, value in info.get("reward_terms", {}).items():
+                running[i][key] = running[i].get(key, 0.0) + float(value)
             if done and "episode" in info:
                 returns.append(float(info["episode"]["r"]))
                 successes.append(bool(info.get("is_success", False)))
+                terms.append(running[i])
+                running[i] = {}
+    keys = sorted({k for t in terms for k in t})
     return {"episodes": len(returns), "return_mean": float(np.mean(returns)),
-            "return_std": float(np.std(returns)), "success_rate": float(np.mean(successes))}
+            "return_std": float(np.std(returns)), "success_rate": float(np.mean(successes)),
+            "reward_terms": {k: float(np.mean([t.get(k, 0.0) for t in terms])) for k in keys}}
 
 
 def plot_curve(out: pathlib.Path, window: int, title: str) -> pathlib.Path | None:
@@ -150,6 +161,17 @@ def plot_curve(out: pathlib.Path, window: int, title: str) -> pathlib.Path | Non
     return png
 
 
+def evaluate(model, venv, episodes: int, out: pathlib.Path) -> dict:
+    """The policy's deterministic actions over ``episodes`` episodes; writes ``eval.json``."""
+    venv.training = False  # freeze the observation statistics
+    venv.norm_reward = False
+    level = run_episodes(venv, episodes, lambda obs: model.predict(obs, deterministic=True)[0])
+    level["env_steps"] = int(model.num_timesteps)
+    (out / "eval.json").write_text(json.dumps(level, indent=1))
+    print(f"final policy (deterministic): {level}", flush=True)
+    return level
+
+
 def main(argv: list[str] | None = None) -> None:
     args = parse_args(argv)
     import torch
@@ -163,6 +185,14 @@ def main(argv: list[str] | None = None) -> None:
     env_id = te.registration.task_spec(args.task).env_id
     title = (f"PPO on {env_id}, start={args.start}, tool={args.tool or 'source'}, "
              f"{args.envs} envs, seed {args.seed}")
+    checkpoint = out / "model.zip"
+    if args.eval_only:  # on seeds training never reset with
+        venv = VecNormalize.load(str(out / "vecnormalize.pkl"),
+                                 make_envs(args, seed=args.seed + 20_000))
+        evaluate(PPO.load(str(checkpoint), env=venv, device="cpu"), venv, args.eval_episodes,
+                 out)
+        venv.close()
+        return
     (out / "command.json").write_text(json.dumps(vars(args), default=str, indent=1))
 
     if not (out / "random.json").exists() and args.random_episodes > 0:
@@ -176,7 +206,6 @@ def main(argv: list[str] | None = None) -> None:
         print(f"random policy: {level}", flush=True)
 
     venv = make_envs(args, seed=args.seed)
-    checkpoint = out / "model.zip"
     if args.resume and checkpoint.exists():
         venv = VecNormalize.load(str(out / "vecnormalize.pkl"), venv)
         model = PPO.load(str(checkpoint), env=venv, device="cpu")
@@ -232,13 +261,7 @@ def main(argv: list[str] | None = None) -> None:
     print(f"trained to {model.num_timesteps} env steps in {elapsed / 60:.1f} min", flush=True)
 
     if args.eval_episodes > 0:
-        venv.training = False
-        venv.norm_reward = False
-        level = run_episodes(venv, args.eval_episodes,
-                             lambda obs: model.predict(obs, deterministic=True)[0])
-        level["env_steps"] = int(model.num_timesteps)
-        (out / "eval.json").write_text(json.dumps(level, indent=1))
-        print(f"final policy (deterministic): {level}", flush=True)
+        evaluate(model, venv, args.eval_episodes, out)
     venv.close()
     print(f"curve: {plot_curve(out, args.window, title)}")
 

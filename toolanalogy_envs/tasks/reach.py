@@ -253,16 +253,8 @@ class ToolReachEnv(SpotToolEnv):
     * ``frame_skip``: physics steps per control step (default 20);
     * ``start``: ``"default"`` only: every episode already starts with the platform placed and
       Spot on it;
-    * ``tool_points``: n > 0 appends the held tool's geometry to the state observation (9 + 3n
-      values: keypoints, bounding box, n surface points, tool frame, from ``grasp``; see
-      :mod:`toolanalogy_envs.tool_observation`); 0 (default) leaves the observation as above;
-    * ``model_cache_size``: compiled models kept for a tool distribution (default 8).
-
-    ``tool`` may also be a distribution (:mod:`toolanalogy_envs.distributions`): a list of tools,
-    a built-in set (``"source"``, ``"variants"``, ``"library"``, ``"zoo"``: the task's registered
-    tools of that role) or a callable ``(np_random) -> Tool``; each reset draws the episode's tool
-    from ``np_random`` (``reset(options={"tool": ...})`` picks one) and ``info["tool"]`` names it.
-    The spaces are the same for every tool.
+    * ``tool_points``, ``model_cache_size``, and a distribution as ``tool`` (a list, a set name
+      or a callable, drawn at each reset): as for ``ToolPull-v0`` (docs/rl.md).
 
     ## Version History
     * v0: initial release.
