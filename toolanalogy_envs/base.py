@@ -2,7 +2,8 @@
 
 The base owns what all tasks share: building the MjSpec (robot + fixtures + tool), the seeded
 reset (with the episode's tool drawn from a tool distribution, and start modes), stepping with
-instability detection, keypoints in the world frame, headless rendering and point clouds. A task subclass supplies only its fixtures, its randomisation, its observation,
+instability detection, keypoints in the world frame, headless rendering and
+point clouds. A task subclass supplies only its fixtures, its randomisation, its observation,
 its reward terms and its success test (see the hooks below).
 """
 
