@@ -58,28 +58,31 @@ def test_pointcloud_obs(tmp_path):
 
 
 @pytest.mark.rl
+@pytest.mark.slow  # three runs of the script, each importing torch and SB3: 40-100 s here
 def test_train_ppo(tmp_path):
     pytest.importorskip("stable_baselines3", reason="needs the rl extra")
     out_dir = tmp_path / "ppo"
-    quick = ("--envs", "2", "--vec", "dummy", "--n-steps", "64", "--batch-size", "64",
-             "--epochs", "1", "--max-episode-steps", "40", "--out", str(out_dir))
-    _run("train_ppo.py", "--steps", "256", *quick, "--random-episodes", "2",
+    # The default start keeps resets cheap; tests/test_rl.py covers start="tool_in_hand".
+    quick = ("--start", "default", "--envs", "2", "--vec", "dummy", "--n-steps", "64",
+             "--batch-size", "64", "--epochs", "1", "--max-episode-steps", "40",
+             "--out", str(out_dir))
+    _run("train_ppo.py", "--steps", "128", *quick, "--random-episodes", "2",
          "--eval-episodes", "2", "--checkpoint-every", "128", cwd=tmp_path)
     for name in ("episodes.csv", "random.json", "model.zip", "vecnormalize.pkl", "eval.json",
                  "command.json"):
         assert (out_dir / name).exists(), name
-    assert json.loads((out_dir / "eval.json").read_text())["env_steps"] >= 256
+    assert json.loads((out_dir / "eval.json").read_text())["env_steps"] >= 128
     # Resuming continues from the checkpoint instead of starting over.
     before = (out_dir / "episodes.csv").read_text().splitlines()
     assert before[0] == "env_step,return,length,success" and len(before) > 1
-    out = _run("train_ppo.py", "--steps", "384", *quick, "--eval-episodes", "0", "--resume",
+    out = _run("train_ppo.py", "--steps", "256", *quick, "--eval-episodes", "0", "--resume",
                cwd=tmp_path)
-    assert "resumed at 256 env steps" in out
+    assert "resumed at 128 env steps" in out
     after = (out_dir / "episodes.csv").read_text().splitlines()
     assert after[:len(before)] == before and len(after) > len(before)
-    assert int(after[-1].split(",")[0]) > 256
+    assert int(after[-1].split(",")[0]) > 128
     assert (out_dir / "learning_curve.png").stat().st_size > 10_000
     _run("train_ppo.py", *quick, "--eval-only", "--eval-episodes", "2", cwd=tmp_path)
     evaluation = json.loads((out_dir / "eval.json").read_text())
-    assert evaluation["env_steps"] >= 384
+    assert evaluation["env_steps"] >= 256
     assert evaluation["episodes"] >= 2 and set(evaluation["reward_terms"]) >= {"place", "pull"}

@@ -14,9 +14,9 @@ env's docstring and docs/rl.md). Everything is written to ``--out``:
   checkpoint; ``eval.json``: the final policy's deterministic return, success rate and
   reward terms (``--eval-only`` evaluates a checkpoint again).
 
-Example (the committed curve, docs/rl.md):
+Example (the committed run, stopped at 113,552 env steps without a success; docs/rl.md):
     nice -n 10 python docs/examples/train_ppo.py --task pull --start tool_in_hand \\
-        --envs 4 --steps 1000000 --max-hours 1.9 --out runs/ppo_pull
+        --envs 4 --steps 2000000 --max-hours 1.85 --out runs/ppo_pull
 
 Quick check (a few seconds): ``python docs/examples/train_ppo.py --steps 512 --envs 2
 --n-steps 128 --random-episodes 2 --eval-episodes 1 --out /tmp/ppo``.
@@ -263,7 +263,8 @@ def main(argv: list[str] | None = None) -> None:
     if args.eval_episodes > 0:
         evaluate(model, venv, args.eval_episodes, out)
     venv.close()
-    print(f"curve: {plot_curve(out, args.window, title)}")
+    png = out / "learning_curve.png"  # drawn by the last save
+    print(f"curve: {png if png.exists() else 'none (no episode finished)'}")
 
 
 if __name__ == "__main__":
