@@ -130,6 +130,7 @@ class PandaToolEnv(ToolEnv):
     """
 
     robot: ClassVar[str] = "panda"
+    start_modes: ClassVar[tuple[str, ...]] = ("default", "tool_in_hand")
     table_half: ClassVar[tuple[float, float, float]] = _TABLE_HALF
     table_center: ClassVar[tuple[float, float, float]] = _TABLE_CENTER
 
@@ -180,20 +181,12 @@ class PandaToolEnv(ToolEnv):
         self._ctrl_lo = m.actuator_ctrlrange[self._arm_act, 0]
         self._ctrl_hi = m.actuator_ctrlrange[self._arm_act, 1]
         self.table_geom = m.geom("table_top").id
-        self.finger_geom_ids = np.array(
-            [
-                g
-                for g in range(m.ngeom)
-                if m.body(m.geom_bodyid[g]).name in ("left_finger", "right_finger")
-            ]
-        )
-        self.robot_geom_ids = np.array(
-            [
-                g
-                for g in range(m.ngeom)
-                if m.geom_bodyid[g] != 0
-                and m.body(m.geom_bodyid[g]).rootid == m.body("link0").rootid
-            ]
+        # Geoms by body, looked up on the id arrays (a tool change runs this again).
+        fingers = [m.body(name).id for name in ("left_finger", "right_finger")]
+        self.finger_geom_ids = np.flatnonzero(np.isin(m.geom_bodyid, fingers))
+        root = m.body_rootid[m.body("link0").id]
+        self.robot_geom_ids = np.flatnonzero(
+            (m.geom_bodyid != 0) & (m.body_rootid[m.geom_bodyid] == root)
         )
         self._jac = np.zeros((6, m.nv))
         self._err6 = np.zeros(6)
@@ -212,9 +205,25 @@ class PandaToolEnv(ToolEnv):
         self.data.ctrl[self._grip_act] = GRIPPER_CTRL_OPEN
 
     def _after_reset(self) -> None:
-        self._grip_cmd = 1.0
+        # The rate-limited RL gripper command starts where the gripper is: open after the
+        # default reset, closed on the tool after a tool_in_hand start.
+        self._grip_cmd = float(self.data.ctrl[self._grip_act]) / GRIPPER_CTRL_OPEN
         self._target_pos = self.data.site_xpos[self._tcp].copy()
         mujoco.mju_mat2Quat(self._target_quat, self.data.site_xmat[self._tcp])
+
+    def _start_episode(self, mode: str) -> dict:
+        """``start="tool_in_hand"``: the task skill's own grasp closes the fingers on the tool
+        and lifts it (physics only, nothing welded); the episode starts from that state.
+
+        Returns ``{"tool_in_hand": both fingers on the tool after the lift}``. A tool the
+        grasp cannot hold (too thick, too heavy) starts the episode where the grasp left it.
+        """
+        self._grasp_at_start()
+        return {"tool_in_hand": bool(self.tool_in_gripper())}
+
+    def _grasp_at_start(self) -> None:
+        """Grasp and lift the tool with the task skill's grasp; hook of each Panda task."""
+        raise NotImplementedError
 
     # ------------------------------------------------------------------ action
     def _make_action_space(self) -> gym.Space:

@@ -240,7 +240,8 @@ class ToolReachEnv(SpotToolEnv):
 
     ## Arguments
     ``gym.make("ToolReach-v0", tool=None, tool_mass=None, render_mode=None, obs_mode="state",
-    width=320, height=240, pointcloud_size=1024, visual_meshes=None, frame_skip=None)``:
+    width=320, height=240, pointcloud_size=1024, visual_meshes=None, frame_skip=None,
+    start="default", tool_points=0, model_cache_size=8)``:
 
     * ``tool``: a :class:`~toolanalogy_envs.Tool`, a registered tool name, or a tool file path;
       None uses the source tool ``step_box``;
@@ -249,7 +250,11 @@ class ToolReachEnv(SpotToolEnv):
     * ``obs_mode``: ``"state"`` or ``"pointcloud"``;
     * ``width``, ``height``: render size [px]; ``pointcloud_size``: points per observation;
     * ``visual_meshes``: keep the robot's visual meshes (default: only when rendering);
-    * ``frame_skip``: physics steps per control step (default 20).
+    * ``frame_skip``: physics steps per control step (default 20);
+    * ``start``: ``"default"`` only: every episode already starts with the platform placed and
+      Spot on it;
+    * ``tool_points``, ``model_cache_size``, and a distribution as ``tool`` (a list, a set name
+      or a callable, drawn at each reset): as for ``ToolPull-v0`` (docs/rl.md).
 
     ## Version History
     * v0: initial release.

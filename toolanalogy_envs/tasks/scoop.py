@@ -276,9 +276,11 @@ class ToolScoopEnv(PandaToolEnv):
     simulation becomes unstable (``info["unstable"] = True``).
 
     ## Arguments
-    ``tool`` (Tool | str | None), ``tool_mass`` [kg] override, ``render_mode``
-    (``"rgb_array"``, ``"depth_array"``), ``obs_mode`` (``"state"``, ``"pointcloud"``),
-    ``width``, ``height``, ``pointcloud_size``, ``visual_meshes``, ``frame_skip``.
+    ``tool`` (Tool | str | None | a distribution), ``tool_mass`` [kg] override,
+    ``render_mode`` (``"rgb_array"``, ``"depth_array"``), ``obs_mode`` (``"state"``,
+    ``"pointcloud"``), ``width``, ``height``, ``pointcloud_size``, ``visual_meshes``,
+    ``frame_skip``, ``start`` (``"default"`` or ``"tool_in_hand"``), ``tool_points``,
+    ``model_cache_size``: as for ``ToolPull-v0``.
 
     ## Version History
     * v0: initial version.
@@ -524,6 +526,13 @@ class ToolScoopEnv(PandaToolEnv):
             return "the tool touched the pile but carried no candy"
         return (f"up to {most} candies were on the tool during the scoop, none stayed on it "
                 f"above the rim ({above} above the rim in all)")
+
+    def _grasp_at_start(self) -> None:
+        """The skill's grasp and lift (``start="tool_in_hand"``)."""
+        skill = self.make_skill()
+        skill._phase = "grasp"
+        skill.metrics = {}
+        skill._grasp(skill.metrics)
 
     def make_skill(self):
         """The paper's scoop controller (:class:`~toolanalogy_envs.skills.scoop.ScoopSkill`)."""
