@@ -7,6 +7,7 @@ from collections.abc import Sequence
 import mujoco
 import numpy as np
 
+from toolanalogy_envs.objects.appearance import add_finishes
 from toolanalogy_envs.tool import Tool
 
 __all__ = ["TOOL_BODY", "TOOL_JOINT", "add_box", "add_tool_body", "tool_geom_prefix"]
@@ -35,7 +36,7 @@ def add_tool_body(
     quat: Sequence[float] = (1.0, 0.0, 0.0, 0.0),
     body: str = TOOL_BODY,
     free: bool = True,
-    rgba: Sequence[float] = (0.55, 0.35, 0.2, 1.0),
+    rgba: Sequence[float] | None = None,
     condim: int = 4,
     torsional_friction: float = 0.01,
     solref: Sequence[float] = (0.01, 1.0),
@@ -49,7 +50,9 @@ def add_tool_body(
         quat: Body orientation (4,) (w, x, y, z).
         body: Body name; geoms are named ``f"{body}_geom{i}"``, hull meshes ``f"{body}_hull{i}"``.
         free: Give the body a free joint named ``f"{body}_free"`` (else it is fixed).
-        rgba: Colour.
+        rgba: One colour for every geom; None colours each geom by the tool's appearance
+            (:func:`~toolanalogy_envs.objects.appearance.tool_appearance`), with a material.
+            Either way only rendering changes, never the physics.
         condim: Contact dimensionality (4 adds torsional friction, which a pinch grasp needs).
         torsional_friction: Torsional friction coefficient [m], about a finger pad's contact radius.
         solref: Contact (time constant [s], damping ratio). Stiffer than MuJoCo's default 0.02 s
@@ -73,11 +76,15 @@ def add_tool_body(
         inertia[0, 2],
         inertia[1, 2],
     ]
-    for i, shape in enumerate(tool.collision_shapes()):
+    shapes = tool.collision_shapes()
+    looks = (add_finishes(spec, tool, shapes, body) if rgba is None
+             else [(list(rgba), "")] * len(shapes))
+    for i, (shape, (colour, material)) in enumerate(zip(shapes, looks, strict=True)):
         kwargs = dict(
             name=f"{tool_geom_prefix(body)}{i}",
             type=_GEOM_TYPES[shape.kind],
-            rgba=list(rgba),
+            rgba=colour,
+            material=material,
             friction=[tool.friction, torsional_friction, 0.0001],
             condim=condim,
             pos=list(shape.pos),

@@ -15,6 +15,7 @@ import pathlib
 from collections.abc import Callable
 
 from toolanalogy_envs.errors import ToolError, UnknownNameError
+from toolanalogy_envs.objects.appearance import with_appearance
 from toolanalogy_envs.tool import Tool
 
 __all__ = [
@@ -102,11 +103,15 @@ def tool_names(*, task: str | None = None, role: str | None = None) -> list[str]
 @functools.lru_cache(maxsize=128)
 def _build(name: str) -> Tool:
     tool = _REGISTRY[name].builder()
-    return tool if tool.name == name else tool.with_name(name)
+    return with_appearance(tool if tool.name == name else tool.with_name(name))
 
 
 def make_tool(name: str) -> Tool:
-    """Build a registered tool by name (cached; Tools are immutable)."""
+    """Build a registered tool by name (cached; Tools are immutable).
+
+    A tool with a named appearance (:mod:`toolanalogy_envs.objects.appearance`) carries it in
+    ``metadata["appearance"]``, so a renamed copy renders the same.
+    """
     _load_modules()
     if name not in _REGISTRY:
         raise UnknownNameError("tool", name, sorted(_REGISTRY))
