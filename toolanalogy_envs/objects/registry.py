@@ -34,6 +34,7 @@ _OBJECT_MODULES = (
     "toolanalogy_envs.objects.library_scoop",
     "toolanalogy_envs.objects.library_reach",
     "toolanalogy_envs.objects.zoo",
+    "toolanalogy_envs.objects.heldout",
 )
 
 
@@ -46,8 +47,9 @@ class ToolEntry:
         builder: Zero-argument function returning the Tool.
         tasks: Tasks the object is meant for (``"pull"``, ``"scoop"``, ``"reach"``).
         role: ``"source"`` (a task's source tool), ``"variant"`` (a test counterfactual),
-            ``"library"`` (an everyday candidate object) or ``"zoo"`` (a real-style mesh the
-            skills were not written for).
+            ``"library"`` (an everyday candidate object), ``"zoo"`` (a real-style mesh the
+            skills were not written for) or ``"heldout"`` (the held-out set's generated
+            objects, :mod:`toolanalogy_envs.objects.heldout`).
         description: One line for humans.
     """
 
@@ -60,8 +62,9 @@ class ToolEntry:
 
 _REGISTRY: dict[str, ToolEntry] = {}
 #: What a registered tool is for: a task's source tool, a test counterfactual of it, an
-#: everyday library object, or a real-style zoo mesh (toolanalogy_envs.objects.zoo).
-ROLES = ("source", "variant", "library", "zoo")
+#: everyday library object, a real-style zoo mesh (toolanalogy_envs.objects.zoo), or a
+#: held-out object (toolanalogy_envs.objects.heldout).
+ROLES = ("source", "variant", "library", "zoo", "heldout")
 
 
 def register_tool(name: str, *, tasks: tuple[str, ...], role: str, description: str = ""):
