@@ -14,6 +14,7 @@ from toolanalogy_reasoner.ground_truth import (
     label_for,
     library_objects,
     save_ground_truth,
+    task_objects,
 )
 from toolanalogy_reasoner.sweeps import SerialExecutor
 
@@ -136,3 +137,20 @@ def test_objects_of_another_task_and_bad_seeds_are_refused(store):
         ground_truth("pull", seeds=1, objects=["plastic_cup"], store=store, progress=False)
     with pytest.raises(SweepError, match="seeds"):
         ground_truth("pull", seeds=0, objects=OBJECTS, store=store, progress=False)
+
+
+def test_the_held_out_set_gets_its_own_tables_and_refuses_library_objects(tmp_path):
+    names = task_objects("pull", "heldout")
+    assert len(names) == 30 and all(n.startswith("heldout_pull_") for n in names)
+    assert not set(names) & set(library_objects("pull"))
+    gt = ground_truth("pull", seeds=2, objects=names[:2], store=tmp_path / "s.sqlite",
+                      executor=SerialExecutor(), progress=False, rollout_fn=_half_the_seeds,
+                      code_version="test-heldout", role="heldout")
+    json_path, md_path = save_ground_truth(gt, tmp_path)
+    assert (json_path.name, md_path.name) == ("heldout_pull.json", "heldout_pull.md")
+    assert "held-out objects" in md_path.read_text().splitlines()[0]
+    with pytest.raises(SweepError, match="not held-out objects of the pull task"):
+        ground_truth("pull", seeds=1, objects=["walking_cane"], role="heldout",
+                     store=tmp_path / "s.sqlite", progress=False)
+    with pytest.raises(SweepError, match="unknown object set 'zoo'; valid: library, heldout"):
+        task_objects("pull", "zoo")

@@ -124,7 +124,7 @@ def _cmd_gt(args: argparse.Namespace) -> int:
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     with executor:
         gt = ground_truth(args.task, seeds=seeds, objects=args.objects or None, store=store,
-                          executor=executor, progress=not args.no_progress)
+                          executor=executor, progress=not args.no_progress, role=args.set)
     json_path, md_path = save_ground_truth(gt, out)
     print(f"{gt.env_id}: {len(gt.objects)} objects x {len(seeds)} seeds "
           f"({gt.n_run} rollouts run, {gt.n_skipped} from the store {store})")
@@ -301,7 +301,7 @@ def _add_tools(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--role",
         default=None,
-        choices=["source", "variant", "library"],
+        choices=["source", "variant", "library", "zoo", "heldout"],
         help="only tools of this role",
     )
 
@@ -310,12 +310,13 @@ def _add_gt(sub: argparse._SubParsersAction) -> None:
     """`toolanalogy gt`: its options."""
     p = _subcommand(
         sub, "gt", _cmd_gt,
-        help="ground truth by simulation for a task's library objects",
+        help="ground truth by simulation for a task's library (or held-out) objects",
         description="Run every library object of a task (true mesh, mass and keypoints) "
         "through the task's skill on N seeds with the resumable sweep runner, print each "
         "object's success rate and label (suitable at >= 50%), and save "
-        "DIR/gt_<task>.json and DIR/gt_<task>.md. Finished rollouts are kept in a SQLite "
-        "store, so an interrupted run resumes and a rerun only runs what is missing.",
+        "DIR/gt_<task>.json and DIR/gt_<task>.md (with --set heldout: the held-out set's "
+        "objects, saved as DIR/heldout_<task>.json and .md). Finished rollouts are kept in a "
+        "SQLite store, so an interrupted run resumes and a rerun only runs what is missing.",
     )
     p.add_argument("--task", required=True, help=_TASK_HELP)
     p.add_argument("--seeds", type=int, default=10, help="number of seeds (default 10)")
@@ -323,7 +324,10 @@ def _add_gt(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default=None, metavar="DIR",
                    help="folder for gt_<task>.json / .md (default: the current folder)")
     p.add_argument("--objects", nargs="+", default=None, metavar="NAME",
-                   help="only these library objects (default: all of the task)")
+                   help="only these objects of the set (default: all of the task)")
+    p.add_argument("--set", default="library", choices=["library", "heldout"],
+                   help="which objects: the library (default) or the held-out set generated "
+                   "by toolanalogy_envs.objects.heldout")
     _add_sweep_options(p)
 
 

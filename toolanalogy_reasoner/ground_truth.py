@@ -1,6 +1,7 @@
-"""Ground truth by simulation: which library objects can do a task, decided by the physics.
+"""Ground truth by simulation: which objects can do a task, decided by the physics.
 
-Every library object of a task runs the task's keypoint skill with its true mesh, mass and
+Every library object of a task (or, with ``role="heldout"``, every object of the held-out set,
+:mod:`toolanalogy_envs.objects.heldout`) runs the task's keypoint skill with its true mesh, mass and
 keypoints on N seeds, through the resumable sweep runner; an object whose success rate is at
 least :data:`SUITABLE_THRESHOLD` is labelled ``"suitable"``, any other ``"unsuitable"``. These
 labels are the reference the reasoner's selection is scored against (the paper's GT-object
@@ -19,7 +20,8 @@ Example::
     print(gt.to_markdown())
     save_ground_truth(gt, "results")  # results/gt_pull.json and results/gt_pull.md
 
-or from the shell: ``toolanalogy gt --task pull --seeds 10 --out results``.
+or from the shell: ``toolanalogy gt --task pull --seeds 10 --out results``; the held-out set's
+tables (``heldout_<task>.json`` / ``.md``) come from ``toolanalogy gt --set heldout``.
 """
 
 from __future__ import annotations
@@ -43,14 +45,18 @@ __all__ = [
     "GroundTruth",
     "ObjectTruth",
     "ground_truth",
+    "OBJECT_SETS",
     "label_for",
     "library_objects",
     "save_ground_truth",
+    "task_objects",
 ]
 
 SUITABLE_THRESHOLD = 0.5  # success rate at or above which an object is "suitable"
 MIN_PER_LABEL = 2  # each task must end with at least this many objects of each label
 DEFAULT_STORE = pathlib.Path.home() / ".cache" / "toolanalogy" / "sweeps.sqlite"
+#: Object sets with ground truth: registry role -> (file prefix, words for the tables).
+OBJECT_SETS = {"library": ("gt", "library objects"), "heldout": ("heldout", "held-out objects")}
 
 
 def label_for(success_rate: float, threshold: float = SUITABLE_THRESHOLD) -> str:
@@ -74,7 +80,19 @@ def library_objects(task: str) -> list[str]:
     Raises:
         UnknownTaskError: An unknown task (lists the valid names).
     """
-    return tool_names(task=lookup_task(task).name, role="library")
+    return task_objects(task, "library")
+
+
+def task_objects(task: str, role: str = "library") -> list[str]:
+    """Names of a task's objects of one set (a key of :data:`OBJECT_SETS`), sorted.
+
+    Raises:
+        UnknownTaskError: An unknown task (lists the valid names).
+        SweepError: An unknown set (lists the valid ones).
+    """
+    if role not in OBJECT_SETS:
+        raise SweepError(f"unknown object set {role!r}; valid: {', '.join(OBJECT_SETS)}")
+    return tool_names(task=lookup_task(task).name, role=role)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -138,7 +156,7 @@ class ObjectTruth:
 
 @dataclasses.dataclass(frozen=True)
 class GroundTruth:
-    """Ground truth of every library object of one task.
+    """Ground truth of every object of one set of one task.
 
     Attributes:
         task: Task name (``"pull"``).
@@ -147,6 +165,7 @@ class GroundTruth:
         code_version: The store code version the rollouts were keyed with.
         n_run: Rollouts run by the call that produced this (0 when all were in the store).
         n_skipped: Rollouts found in the store.
+        role: The object set (a key of :data:`OBJECT_SETS`).
     """
 
     task: str
@@ -155,6 +174,7 @@ class GroundTruth:
     code_version: str
     n_run: int
     n_skipped: int
+    role: str = "library"
 
     def names(self, label: str) -> list[str]:
         """Names of the objects with a label (``"suitable"`` or ``"unsuitable"``)."""
@@ -209,8 +229,11 @@ class GroundTruth:
 
     def to_markdown(self) -> str:
         """A Markdown table with a title and a balance line."""
+        title = f"{self.task} ({self.env_id})"
+        if self.role != "library":
+            title += f", {OBJECT_SETS[self.role][1]}"
         lines = [
-            f"### Ground truth: {self.task} ({self.env_id})",
+            f"### Ground truth: {title}",
             "",
             "| object | mass [kg] | successes | success rate | label |",
             "|---|---:|---:|---:|---|",
@@ -260,13 +283,14 @@ def ground_truth(
     progress: bool = True,
     rollout_fn: Callable[..., Any] | None = None,
     code_version: str | None = None,
+    role: str = "library",
 ) -> GroundTruth:
-    """Simulate every library object of a task on every seed and label it.
+    """Simulate every object of a task's set on every seed and label it.
 
     Args:
         task: Task name (``"pull"``, ``"scoop"``, ``"reach"``) or env id.
         seeds: A count N (seeds 0..N-1) or the seeds themselves.
-        objects: Object names to run; default every library object of the task.
+        objects: Object names to run; default every object of the task's set.
         store: A :class:`~toolanalogy_reasoner.sweeps.ResultStore` or a path; default
             :data:`DEFAULT_STORE` (``~/.cache/toolanalogy/sweeps.sqlite``).
         executor: A sweep executor; default a local process pool over all CPUs.
@@ -274,31 +298,33 @@ def ground_truth(
         rollout_fn: Rollout function (default ``toolanalogy_envs.rollout``); for tests.
         code_version: Store code version; default: the sweep runner's (the task's
             :func:`~toolanalogy_reasoner.sweeps.task_code_version` for the real rollout).
+        role: The object set: ``"library"`` or ``"heldout"`` (see :data:`OBJECT_SETS`).
 
     Returns:
         The :class:`GroundTruth` of the task, with how many rollouts ran and were skipped.
 
     Raises:
         UnknownNameError: On an unknown task or object name.
-        SweepError: On bad seeds, or objects that are not library objects of the task.
+        SweepError: On bad seeds, an unknown set, or objects that are not in the task's set.
         JobFailedError: If rollouts raised (finished ones stay stored; rerun to retry).
     """
     spec = lookup_task(task)
     name, env_id = spec.name, spec.env_id
-    library = library_objects(name)
+    members = task_objects(name, role)
+    words = OBJECT_SETS[role][1]
     if objects is None:
-        objects = library
+        objects = members
     else:
         objects = list(dict.fromkeys(objects))
-        stray = [o for o in objects if o not in library]
+        stray = [o for o in objects if o not in members]
         if stray:
             make_tool(stray[0])  # an unknown name raises UnknownNameError listing valid ones
             raise SweepError(
-                f"{', '.join(stray)} are not library objects of the {name} task; its library "
-                f"objects are: {', '.join(library)}"
+                f"{', '.join(stray)} are not {words} of the {name} task; its {words} "
+                f"are: {', '.join(members)}"
             )
     if not objects:
-        raise SweepError(f"the {name} task has no library objects registered")
+        raise SweepError(f"the {name} task has no {words} registered")
     seed_list = _seed_list(seeds)
     tools = [make_tool(o) for o in objects]
     jobs = grid([env_id], tools, seeds=seed_list)
@@ -333,18 +359,21 @@ def ground_truth(
         code_version=result.code_version,
         n_run=result.n_run,
         n_skipped=result.n_skipped,
+        role=role,
     )
 
 
 def save_ground_truth(gt: GroundTruth, out_dir: str | pathlib.Path) -> tuple[pathlib.Path, ...]:
-    """Write ``<out_dir>/gt_<task>.json`` and ``<out_dir>/gt_<task>.md``.
+    """Write ``<out_dir>/gt_<task>.json`` and ``.md`` (``heldout_<task>.*`` for the held-out
+    set).
 
     Returns:
         The two paths (JSON, Markdown).
     """
     out = pathlib.Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    json_path, md_path = out / f"gt_{gt.task}.json", out / f"gt_{gt.task}.md"
+    prefix = OBJECT_SETS[gt.role][0]
+    json_path, md_path = out / f"{prefix}_{gt.task}.json", out / f"{prefix}_{gt.task}.md"
     json_path.write_text(json.dumps(gt.to_json_dict(), indent=2) + "\n")
     md_path.write_text(gt.to_markdown())
     return json_path, md_path
