@@ -9,12 +9,13 @@ candidates and two seeds.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
 import pytest
 
-from toolanalogy_envs import make_tool
+from toolanalogy_envs import Tool, make_tool
 from toolanalogy_reasoner.baselines import (
     BASELINE_NAMES,
     Baseline,
@@ -188,6 +189,8 @@ def test_every_baseline_scores_all_candidates_or_says_why_not(name, gt_store, mo
     assert r.ok == expected_ok[name], r.reason
     if name == "dino":  # no weights: the stand-in ran, under its own name
         assert r.method == "visual_stand_in" and r.label.startswith("visual-similarity (stand-in")
+    if name == "magic":  # the same for MAGIC's stand-in local features
+        assert r.method == "magic_stand_in" and "local features: stand-in" in r.label
     if name in ("vlm_rgb", "vlm_tobj"):
         assert "TOOLANALOGY_VLM_BASE_URL" in r.reason and "TOOLANALOGY_VLM_MODEL" in r.reason
     if name == "cotdet":
@@ -357,7 +360,7 @@ def test_magic_matches_dino_patch_features_when_weights_are_loaded(tiny_dinov2):
     assert same.keypoint_similarity["grasp"] > 0.99  # the nearest sampled pixel to the anchor
     r = MagicBaseline(features=backbone, rotations=4, mirror=False).rank(
         TASK, CANDIDATES, SOURCE, seed=SEED)
-    assert r.ok and r.details["features"] == "dino"
+    assert r.ok and r.details["features"] == "dino" and r.method == "magic"
     assert r.label.startswith(f"MAGIC-style (local features: DINOv2 ({tiny_dinov2}); 4 rotations;")
 
 
@@ -450,6 +453,46 @@ def test_magic_transfers_a_tools_keypoints_onto_its_own_render(monkeypatch):
                               - source.keypoints[name]) < 0.03
     for name in CANDIDATES:
         assert set(r.details["transfers"][name]["keypoints_world"]) == {"contact", "grasp"}
+
+
+def _half_size_stick() -> Tool:
+    """The hockey stick with every dimension halved (exact primitives, no decomposition)."""
+    from toolanalogy_envs.objects.sources import hockey_stick_assembly
+
+    half = hockey_stick_assembly(shaft_length=0.21, shaft_radius=0.006, blade_length=0.10,
+                                 blade_thickness=0.006, blade_height=0.02, grasp_from_end=0.025)
+    return Tool.from_assembly(half, mass=0.1, name="half_stick")
+
+
+@pytest.mark.parametrize("scale", ["pair", "fit"])
+def test_magic_keeps_size_at_metric_scale_and_loses_it_when_fitted(scale, monkeypatch):
+    monkeypatch.setenv("TOOLANALOGY_DINO_MODEL", "/nonexistent/dino")
+    source = make_tool(SOURCE)
+    copy = dataclasses.replace(source, name="copy")
+    r = MagicBaseline(scale=scale, rotations=4, mirror=False).rank(
+        TASK, [copy, _half_size_stick()], source, seed=SEED)
+    gap = r.scores["copy"] - r.scores["half_stick"]
+    iou = r.details["transfers"]["half_stick"]["iou"]
+    if scale == "pair":  # the half-size stick covers a quarter of the source's silhouette
+        assert r.method == "magic_stand_in" and "metric scale" in r.label
+        assert iou < 0.5 and gap > 0.2
+    else:  # fitted to its own image, a half-size copy looks the same
+        assert r.method == "magic_stand_in_fit" and "no scale" in r.label
+        assert iou > 0.7 and abs(gap) < 0.1
+
+
+def test_renders_show_the_colours_the_names_say():
+    def mean_colour(name):
+        view = render_tool_views(TASK, name, seed=SEED, views=("top",))["top"]
+        return view.rgb[view.mask].mean(axis=0) / 255.0
+
+    blue = mean_colour("blue_iron_crowbar")
+    pink = mean_colour("shepherd_cane")
+    assert blue[2] > blue[0] + 0.15 and pink[0] > pink[1] + 0.15
+    plain = render_tool_views(TASK, dataclasses.replace(make_tool("shepherd_cane"),
+                                                        name="plain", metadata={}),
+                              seed=SEED, views=("top",))["top"]
+    assert plain.rgb[plain.mask].mean(axis=0)[2] < pink[2] * 255 - 40  # the default brown
 
 
 def test_magic_is_not_run_on_reaching_which_has_no_keypoints_to_transfer():

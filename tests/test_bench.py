@@ -304,6 +304,25 @@ def test_checks_name_the_baselines_ours_loses_to_and_a_gt_object_below_ours():
     assert "**above** GT-object" in text and "vlm_rgb" not in text
 
 
+def test_stand_in_columns_carry_the_stand_ins_names_not_the_methods_they_replace():
+    def row(baseline, method, status="ok"):
+        return {"baseline": baseline, "method": method, "status": status,
+                "top_n_accuracy": 0.5 if status == "ok" else None, "std": 0.0}
+
+    results = {"pull": {"visual_stand_in": row("dino", "visual_stand_in"),
+                        "magic_stand_in": row("magic", "magic_stand_in")},
+               "reach": {"visual_stand_in": row("dino", "visual_stand_in"),
+                         "magic": row("magic", "magic", "not run")}}
+    assert report.column_title("dino", results) == "visual similarity (DINO stand-in)"
+    assert report.column_title("magic", results) == "MAGIC stand-in (metric)"
+    assert report.column_title("vlm_rgb", results) == "VLM (RGB)"  # ran nowhere: its own name
+    real = {"pull": {"dino": row("dino", "dino"), "magic": row("magic", "magic")}}
+    assert report.column_title("dino", real) == "DINO"
+    assert report.column_title("magic", real) == "MAGIC (metric)"
+    for method, title in report.METHOD_TITLES.items():  # a stand-in's title says so
+        assert ("stand-in" in title) == ("stand_in" in method), method
+
+
 # ----------------------------------------------------------------------------- slow: --quick
 @pytest.fixture(scope="module")
 def quick_run(tmp_path_factory):

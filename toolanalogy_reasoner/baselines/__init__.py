@@ -14,14 +14,16 @@ vlm_rgb    VLM ranking from images, 10 votes  "not run" without an endpoint
 vlm_tobj   the same plus mesh geometry        "not run" without an endpoint
 dino       DINOv2/v3 similarity of renders    stand-in descriptor without weights
                                               (method ``visual_stand_in``)
-magic      MAGIC-style keypoint matching      stand-in patch features without weights;
-                                              "not run" on reach (no keypoints)
+magic      MAGIC-style keypoint matching at   stand-in patch features without weights
+           one metric scale                   (method ``magic_stand_in``); "not run" on
+                                              reach (no keypoints)
 cotdet     CoTDet-style affordance scores     "not run" without an endpoint (no detector)
 gt_object  simulated success rate (privileged) always (runs rollouts)
 ========== ================================== =================================================
 
 A baseline that cannot run returns ``status="not run"`` with a reason and no numbers; see
-:mod:`~toolanalogy_reasoner.baselines.base` for the contract.
+:mod:`~toolanalogy_reasoner.baselines.base` for the contract. Renders show every tool in its
+own colours and materials (:mod:`toolanalogy_envs.objects.appearance`).
 """
 
 from __future__ import annotations

@@ -6,8 +6,11 @@ around those points and refines the contact point with the local curvature of th
 outline. Used for tool selection, its match quality is a confidence per candidate. Steps here:
 
 1. **Top-down renders** of the source and of each candidate, where the task's env places them
-   at the seed (:func:`~toolanalogy_reasoner.baselines.render.render_tool_views`): RGB,
-   segmentation mask and depth. The source's keypoints are projected into its image.
+   at the seed (:func:`~toolanalogy_reasoner.baselines.render.render_tool_views`): RGB (each
+   tool in its own colours, :mod:`toolanalogy_envs.objects.appearance`), segmentation mask and
+   depth. The source's keypoints are projected into its image. By default the source and the
+   candidate are rendered at one metric scale (metres per pixel), so size is kept; the paper
+   photographed each object separately, which loses it (``scale="fit"``).
 2. **Rotation search.** The candidate's image is turned about its mask centroid in 12 steps of
    30 degrees, and optionally mirrored (24 poses), and laid over the source's (centroids on top
    of each other).
@@ -49,12 +52,13 @@ from toolanalogy_reasoner.baselines.base import (
     Ranking,
 )
 from toolanalogy_reasoner.baselines.dino import feature_extractor
-from toolanalogy_reasoner.baselines.render import render_tool_views, tool_footprint
+from toolanalogy_reasoner.baselines.render import render_tool_views
 from toolanalogy_reasoner.jsonable import jsonable
 
 __all__ = [
     "KeypointTransfer",
     "MagicBaseline",
+    "SCALES",
     "TopView",
     "contour_curvature",
     "refine_contact",
@@ -403,21 +407,40 @@ def transfer_keypoints(
 
 
 # ----------------------------------------------------------------------------- baseline
+#: How MAGIC's images are scaled: ``"pair"`` renders the source and each candidate at one
+#: metric scale (metres per pixel set by the larger of the two), ``"set"`` renders every tool of
+#: a ranking at one scale (set by the widest), ``"fit"`` fits each tool to its own image (as when
+#: each object is photographed separately, the paper's setting; size is then lost).
+SCALES = ("pair", "set", "fit")
+_SPAN_MARGIN = 2.3  # view width / the tool's horizontal radius: turned copies still fit
+
+
+def _xy_radius(tool: Any) -> float:
+    """Largest horizontal distance [m] of the tool's vertices from its bounding box's centre."""
+    v = np.asarray(tool.mesh.vertices)[:, :2]
+    return float(np.max(np.linalg.norm(v - 0.5 * (v.min(axis=0) + v.max(axis=0)), axis=1)))
+
+
 class MagicBaseline(Baseline):
     """MAGIC-style confidence of keypoint transfer as a tool-selection score.
+
+    By default the source and each candidate are rendered at one metric scale (``scale="pair"``),
+    so a 30 cm spoon and a 1 m rod do not look the same size: the silhouette overlap then
+    carries size, as a robot's calibrated camera would. Method names say what ran:
+    ``"magic"`` with DINO patch features, ``"magic_stand_in"`` with the stand-in local
+    descriptor (no DINO weights here); ``"_fit"`` is appended when each image is fitted to its
+    tool (``scale="fit"``).
 
     Args:
         model: DINO weights for the patch features (see
             :func:`~toolanalogy_reasoner.baselines.dino.load_dino`).
         features: A ready feature extractor (overrides ``model``).
-        allow_stand_in: Without DINO weights use the stand-in local descriptor (the label
-            says so); False reports ``"not run"``.
+        allow_stand_in: Without DINO weights use the stand-in local descriptor (the method name
+            and the label say so); False reports ``"not run"``.
         rotations: Turns tried (12 = every 30 degrees).
         mirror: Also try mirrored candidates.
         size: Render side [px].
-        common_scale: Render every tool of one ranking at the same metric scale (the widest
-            tool sets it), so sizes can be compared; False fits each tool to its own image,
-            as when each object is photographed separately.
+        scale: One of :data:`SCALES`.
         run_on_reach: Run on the reaching task too (the paper does not: stepping has no
             keypoints to transfer).
     """
@@ -427,10 +450,11 @@ class MagicBaseline(Baseline):
 
     def __init__(self, model: str | os.PathLike | None = None, *, features: Any = None,
                  allow_stand_in: bool = True, rotations: int = 12, mirror: bool = True,
-                 size: int = 224, common_scale: bool = False,
-                 run_on_reach: bool = False) -> None:
+                 size: int = 224, scale: str = "pair", run_on_reach: bool = False) -> None:
         if rotations < 1:
             raise BaselineError(f"rotations must be >= 1, got {rotations}")
+        if scale not in SCALES:
+            raise BaselineError(f"scale must be one of {', '.join(SCALES)}, got {scale!r}")
         self.model = model
         self._features = features
         self._note = ""
@@ -438,7 +462,7 @@ class MagicBaseline(Baseline):
         self.rotations = int(rotations)
         self.mirror = bool(mirror)
         self.size = int(size)
-        self.common_scale = bool(common_scale)
+        self.scale = scale
         self.run_on_reach = bool(run_on_reach)
 
     def features(self) -> Any:
@@ -448,6 +472,15 @@ class MagicBaseline(Baseline):
                                                            allow_stand_in=self.allow_stand_in)
         return self._features
 
+    def method_name(self, features: Any) -> str:
+        """The name results are reported under, given the features that ran (class doc)."""
+        name = "magic" if getattr(features, "is_dino", False) else "magic_stand_in"
+        return name + ("_fit" if self.scale == "fit" else "")
+
+    def _top(self, task: str, tool: Any, seed: int, span: float | None) -> Any:
+        return render_tool_views(task, tool, seed=seed, views=("top",), size=self.size,
+                                 span=span)["top"]
+
     def _rank(self, task: str, candidates: list[Any], source: Any, *, seed: int) -> Ranking:
         if task == "reach" and not self.run_on_reach:
             raise BaselineUnavailable(
@@ -455,34 +488,32 @@ class MagicBaseline(Baseline):
                 "has no grasp or contact point to transfer (the paper reports N/A); pass "
                 "run_on_reach=True to run it anyway", label="MAGIC-style")
         features = self.features()
-        span = None
-        if self.common_scale:
-            radii = []
-            for tool in [source, *candidates]:
-                view = render_tool_views(task, tool, seed=seed, views=("top",),
-                                         size=self.size)["top"]
-                radii.append(tool_footprint(tool, view.tool_position,
-                                            view.tool_rotation)["radius_xy"])
-            span = 2.2 * max(radii)
-        src_view = render_tool_views(task, source, seed=seed, views=("top",), size=self.size,
-                                     span=span)["top"]
-        src = TopView.from_tool_view(src_view)
+        radius = {t.name: _xy_radius(t) for t in [source, *candidates]}
+        widest = max(radius.values())
         scores: dict[str, float] = {}
         transfers: dict[str, Any] = {}
+        spans: dict[str, float | None] = {}
         for tool in candidates:
-            view = render_tool_views(task, tool, seed=seed, views=("top",), size=self.size,
-                                     span=span)["top"]
-            result = transfer_keypoints(src, TopView.from_tool_view(view), features,
-                                        rotations=self.rotations, mirror=self.mirror)
+            span = {"fit": None, "set": _SPAN_MARGIN * widest,
+                    "pair": _SPAN_MARGIN * max(radius[source.name], radius[tool.name])}[self.scale]
+            src = TopView.from_tool_view(self._top(task, source, seed, span))
+            result = transfer_keypoints(src, TopView.from_tool_view(self._top(task, tool, seed,
+                                                                               span)),
+                                        features, rotations=self.rotations, mirror=self.mirror)
             scores[tool.name] = result.confidence
             transfers[tool.name] = result.to_json()
+            spans[tool.name] = span
         feat_label = getattr(features, "local_label", features.label)
+        scale_text = {"pair": "metric scale, source and candidate at one m/px",
+                      "set": "metric scale, one m/px for all", "fit": "each image fitted to "
+                      "its tool (no scale)"}[self.scale]
         label = (f"MAGIC-style (local features: {feat_label}; {self.rotations} rotations"
-                 f"{' + mirror' if self.mirror else ''}; curvature refinement)")
+                 f"{' + mirror' if self.mirror else ''}; curvature refinement; {scale_text})")
         details: dict[str, Any] = {"transfers": transfers, "size": self.size,
-                                   "common_scale": self.common_scale,
+                                   "scale": self.scale, "spans_m": spans,
                                    "features": "dino" if getattr(features, "is_dino", False)
                                    else "stand-in"}
         if self._note:
             details["why_stand_in"] = self._note
-        return Ranking.from_scores(self.method, scores, label=label, details=details)
+        return Ranking.from_scores(self.method_name(features), scores, label=label,
+                                   details=details)

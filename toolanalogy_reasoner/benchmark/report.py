@@ -10,9 +10,11 @@ from typing import Any
 
 from toolanalogy_reasoner.benchmark.rows import STATUS_OK
 
-__all__ = ["METHOD_COLUMNS", "PAPER_TABLE", "cell", "checks", "results_markdown"]
+__all__ = ["METHOD_COLUMNS", "METHOD_TITLES", "PAPER_TABLE", "cell", "checks", "column_title",
+           "results_markdown"]
 
 #: Table columns in the paper's order: (baseline name, our column title, the paper's title).
+#: The title shown is the title of the method that actually ran (:func:`column_title`).
 METHOD_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("ours", "Ours", "Ours"),
     ("vlm_rgb", "VLM (RGB)", "GPT-5.2"),
@@ -22,6 +24,18 @@ METHOD_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("cotdet", "CoTDet", "CoTDet"),
     ("gt_object", "GT-object", "GT Obj."),
 )
+
+#: Column titles of the methods a baseline may report under: a stand-in never takes the name
+#: of the method it replaces. MAGIC's "(metric)" says the source and the candidate were
+#: rendered at one metric scale (the paper's per-object photographs lose size).
+METHOD_TITLES: dict[str, str] = {
+    "dino": "DINO",
+    "visual_stand_in": "visual similarity (DINO stand-in)",
+    "magic": "MAGIC (metric)",
+    "magic_fit": "MAGIC",
+    "magic_stand_in": "MAGIC stand-in (metric)",
+    "magic_stand_in_fit": "MAGIC stand-in",
+}
 
 #: The paper's Table 1 (real robot, 10 seeds) as fractions: (mean, std), std None where the
 #: paper gives none (deterministic baselines); None for "N/A".
@@ -83,6 +97,20 @@ def results_markdown(results: Results, details: Mapping[str, Any],
     return "\n".join(lines)
 
 
+def column_title(baseline: str, results: Results) -> str:
+    """The column title of a baseline: the title of the method(s) that ran under it.
+
+    A baseline that ran as a stand-in on any task (``visual_stand_in``, ``magic_stand_in``)
+    gets the stand-in's title; one that ran nowhere keeps its own.
+    """
+    default = next((t for c, t, _p in METHOD_COLUMNS if c == baseline), baseline)
+    ran = list(dict.fromkeys(row.get("method", "") for rows in results.values()
+                             for row in rows.values()
+                             if row.get("baseline") == baseline and row["status"] == STATUS_OK))
+    titles = list(dict.fromkeys(METHOD_TITLES.get(m, default) for m in ran if m))
+    return " / ".join(titles) if titles else default
+
+
 def _table(results: Results, details: Mapping[str, Any]) -> list[str]:
     cfg = details["config"]
     lines = ["# ToolAnalogy Gym benchmark", ""]
@@ -92,7 +120,8 @@ def _table(results: Results, details: Mapping[str, Any]) -> list[str]:
               "measured in simulation; the paper's rows are its Table 1 (real robot, real "
               "ground truth)." + (" **Quick run**: reduced counts, not comparable." if
                                   cfg.get("quick") else ""), ""]
-    header = ["task", "n", *(title for _c, title, _p in METHOD_COLUMNS)]
+    titles = {c: column_title(c, results) for c, _t, _p in METHOD_COLUMNS}
+    header = ["task", "n", *titles.values()]
     lines.append("| " + " | ".join(header) + " |")
     lines.append("|" + "---|" * len(header))
     for task, rows in results.items():
@@ -103,8 +132,9 @@ def _table(results: Results, details: Mapping[str, Any]) -> list[str]:
         paper = PAPER_TABLE.get(task, {})
         lines.append(f"| {task} (paper) | | " + " | ".join(
             _paper_cell(paper.get(c)) for c, _t, _p in METHOD_COLUMNS) + " |")
-    lines += ["", "Paper column titles: " + ", ".join(f"{t} = {p}" for _c, t, p in
-                                                       METHOD_COLUMNS if t != p) + ".", ""]
+    lines += ["", "Paper column titles: " + ", ".join(f"{titles[c]} = {p}" for c, _t, p in
+                                                       METHOD_COLUMNS if titles[c] != p) + ".",
+              ""]
     return lines
 
 
