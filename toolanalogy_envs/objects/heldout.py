@@ -47,8 +47,9 @@ docstrings and physics, not from any run:
 * reach (a 52 cm gap, steps of at most 30 cm, a lift of at least ~16 cm, Spot's 33 cm front
   stance, a 250 N shove): 5-17 cm high (low) or 27-42 cm (high) against 17-27 cm; 47-62 cm
   wide against 34-47 cm; a stand whose top is 12-36 cm across (narrow) on a 38-48 cm base; a
-  solid concrete or oak block (heavy; ~32 kg slides under 250 N at friction 0.8); a pedestal on
-  a 6-12 cm column whose base is 8-30 cm across (tippy); an open crate (feet drop inside).
+  solid concrete or oak block (heavy; a 250 N shove slides at most 250 N / (friction x g): 36 kg
+  of concrete, 51 kg of oak); a pedestal on a 5-12 cm column whose base is 8-30 cm across
+  (tippy); an open crate (feet drop inside).
 
 Which index gets which near-miss is a fixed plan (:data:`PLAN`), shuffled once with
 :data:`GRAMMAR_SEED`. The labels come only from simulation (``toolanalogy gt --set heldout``).
@@ -179,6 +180,7 @@ STOCKS: dict[str, Stock] = {
 
 
 def _colour(rng: np.random.Generator, stock: Stock) -> Finish:
+    """A colour drawn from the material's palette, jittered, with its specular and shininess."""
     base = np.asarray(stock.palette[int(rng.integers(len(stock.palette)))])
     rgb = np.clip(base + rng.normal(0.0, 0.03, 3), 0.0, 1.0)
     return Finish(tuple(float(v) for v in rgb), stock.specular, stock.shininess)
@@ -193,6 +195,7 @@ def _fill(stock: Stock, width: float) -> float:
 
 # ============================================================================ shapes
 def _mesh(m: manifold3d.Manifold) -> trimesh.Trimesh:
+    """A manifold3d solid as a closed triangle mesh [m]."""
     return mk._from_manifold(m)
 
 
@@ -213,6 +216,8 @@ def _section(kind: str, width: float, height: float) -> tuple[str | np.ndarray, 
 
 
 def _tube(path: np.ndarray, kind: str, width: float, height: float) -> trimesh.Trimesh:
+    """A closed tube [m] along ``path`` (n, 3) of section ``kind``, ``width`` across the path in
+    the horizontal and ``height`` up (a circle uses ``width`` as its diameter)."""
     section, size = _section(kind, width, height)
     if size is None:
         return mk.tube(path, section)
@@ -247,6 +252,7 @@ def _rounded_rect(depth: float, width: float, radius: float) -> manifold3d.Cross
 
 def _prism(outline: manifold3d.CrossSection, height: float, taper: tuple[float, float] = (1, 1),
            z0: float = 0.0) -> manifold3d.Manifold:
+    """``outline`` extruded ``height`` [m] up from ``z0``, its top scaled by ``taper`` (x, y)."""
     return manifold3d.Manifold.extrude(outline, height, 0, 0.0, taper).translate((0, 0, z0))
 
 
@@ -261,11 +267,14 @@ def _arc_points(start: np.ndarray, heading: float, radius: float, turn: float) -
 
 
 def _line(start: np.ndarray, heading: float, length: float, spacing: float = 0.01) -> np.ndarray:
+    """Points (n, 3) [m] of a straight horizontal run of ``length`` from ``start`` at
+    ``heading`` [rad] from +x."""
     end = start + length * np.array([math.cos(heading), math.sin(heading), 0.0])
     return mk.polyline(start, end, spacing=spacing)
 
 
 def _join(*paths: np.ndarray) -> np.ndarray:
+    """Paths (n_i, 3) end to end, each shared end point kept once."""
     out = [paths[0]]
     for p in paths[1:]:
         out.append(p[1:] if np.allclose(p[0], out[-1][-1]) else p)
@@ -273,6 +282,7 @@ def _join(*paths: np.ndarray) -> np.ndarray:
 
 
 def _angle(u: Sequence[float], v: Sequence[float]) -> float:
+    """Angle [rad] in [0, pi] between two vectors (3,)."""
     u, v = np.asarray(u, float), np.asarray(v, float)
     return math.acos(float(np.clip(u @ v / (np.linalg.norm(u) * np.linalg.norm(v)), -1, 1)))
 
@@ -290,7 +300,17 @@ def _inner_face(a: np.ndarray, b: np.ndarray, half: float) -> np.ndarray:
 # ============================================================================ the objects
 @dataclasses.dataclass(frozen=True)
 class Built:
-    """A grammar object before it becomes a Tool: clean mesh [m], keypoints, facts."""
+    """A grammar object before it becomes a Tool.
+
+    Attributes:
+        mesh: The clean fused mesh [m], tool frame.
+        keypoints: ``{name: (3,) [m]}``.
+        mass: [kg], from the materials' densities.
+        friction: The material's sliding friction.
+        features: The task's ground-truth features, measured on ``mesh``.
+        hollow: It has a cavity or an open underside.
+        closed_bottom: Its underside is closed (it gets a ``footprint`` keypoint).
+    """
 
     mesh: trimesh.Trimesh
     keypoints: dict[str, np.ndarray]
@@ -302,15 +322,25 @@ class Built:
 
 
 def _u(rng: np.random.Generator, lo: float, hi: float) -> float:
+    """One uniform draw in [lo, hi)."""
     return float(rng.uniform(lo, hi))
 
 
 def _pick(rng: np.random.Generator, options: Sequence[str]) -> str:
+    """One of ``options``, uniformly (repeat an option to weight it)."""
     return str(options[int(rng.integers(len(options)))])
+
+
+def _ranged(rng: np.random.Generator, design: str, nominal: tuple[float, float],
+            **near_misses: tuple[float, float]) -> float:
+    """One uniform draw from the range of ``design`` (a near-miss or a kind), else ``nominal``."""
+    return _u(rng, *near_misses.get(design, nominal))
 
 
 # ----------------------------------------------------------------------------- pull
 def _draw_pull(rng: np.random.Generator, design: str) -> dict[str, Any]:
+    """A pull object's parameters: kind, material, shaft, section, bow, grip, keypoint choices
+    and the working end's sizes [m, rad] (ranges in the module docstring)."""
     kinds = {"short_hook": ("hook", "blade", "sheet"), "open_hook": ("hook", "blade", "sheet"),
              "heavy": ("hook", "crook"), "thick_grip": ("hook", "crook", "blade")}
     kind = _pick(rng, kinds.get(design, ("hook", "hook", "crook", "blade", "sheet")))
@@ -324,7 +354,7 @@ def _draw_pull(rng: np.random.Generator, design: str) -> dict[str, Any]:
         stock = _pick(rng, ("ash", "bamboo", "aluminium_tube", "pvc_tube", "fibreglass"))
     hollow = STOCKS[stock].wall > 0
     p: dict[str, Any] = {"kind": kind, "stock": stock}
-    p["shaft"] = _u(rng, 0.12, 0.42) if design == "short_shaft" else _u(rng, 0.45, 0.80)
+    p["shaft"] = _ranged(rng, design, (0.45, 0.80), short_shaft=(0.12, 0.42))
     if stock == "steel_bar":
         p["width"] = _u(rng, 0.016, 0.026)
     elif kind == "sheet":
@@ -366,6 +396,8 @@ def _draw_pull(rng: np.random.Generator, design: str) -> dict[str, Any]:
 
 
 def _build_pull(p: Mapping[str, Any]) -> Built:
+    """A stick lying on the table (z = 0 under it), x from the butt to the working end, which
+    turns towards +y."""
     stock = STOCKS[p["stock"]]
     width, shaft = p["width"], p["shaft"]
     height = width if p["kind"] == "sheet" else width / p["aspect"]
@@ -437,6 +469,8 @@ def _build_pull(p: Mapping[str, Any]) -> Built:
 
 # ----------------------------------------------------------------------------- scoop
 def _draw_scoop(rng: np.random.Generator, design: str) -> dict[str, Any]:
+    """A scoop object's parameters: head kind and size, wall, depth, slots, handle, grip and
+    keypoint choices [m]."""
     kinds = {"shallow": ("dish",), "slotted": ("bowl",), "tiny_head": ("bowl", "cup"),
              "wide_head": ("bowl",)}
     kind = _pick(rng, kinds.get(design, ("bowl", "bowl", "ladle", "cup")))
@@ -444,32 +478,17 @@ def _draw_scoop(rng: np.random.Generator, design: str) -> dict[str, Any]:
     stock = _pick(rng, ("cast_iron", "brass") if heavy else
                   ("beech", "stainless", "melamine", "nylon", "silicone"))
     p: dict[str, Any] = {"kind": kind, "stock": stock}
-    if design == "tiny_head":
-        p["width"] = _u(rng, 0.012, 0.030)
-    elif design == "wide_head":
-        p["width"] = _u(rng, 0.085, 0.13)
-    else:
-        p["width"] = _u(rng, 0.035, 0.065)
+    p["width"] = _ranged(rng, design, (0.035, 0.065), tiny_head=(0.012, 0.030),
+                         wide_head=(0.085, 0.13))
     p["length"] = p["width"] * (1.0 if kind in ("cup", "ladle") else _u(rng, 1.0, 1.6))
     thin = {"stainless": (0.0012, 0.002), "cast_iron": (0.004, 0.007), "brass": (0.004, 0.007)}
     p["wall"] = min(_u(rng, *thin.get(stock, (0.0015, 0.004))), 0.2 * p["width"])
-    if kind == "dish":
-        p["depth"] = _u(rng, 0.0, 0.010)
-    elif kind == "cup":
-        p["depth"] = _u(rng, 0.02, 0.04)
-    elif kind == "ladle":
-        p["depth"] = _u(rng, 0.022, 0.035)
-    else:
-        p["depth"] = _u(rng, 0.012, 0.030)
-    p["depth"] = min(p["depth"], 0.9 * p["width"])
+    p["depth"] = min(_ranged(rng, kind, (0.012, 0.030), dish=(0.0, 0.010), cup=(0.02, 0.04),
+                             ladle=(0.022, 0.035)), 0.9 * p["width"])
     p["flat"] = _u(rng, 0.2, 0.5)
     p["holes"] = _u(rng, 0.006, 0.024) if design == "slotted" else 0.0
-    if design == "short_handle":
-        p["handle"] = _u(rng, 0.03, 0.10)
-    elif design == "long_handle":
-        p["handle"] = _u(rng, 0.40, 0.70)
-    else:
-        p["handle"] = _u(rng, 0.13, 0.28)
+    p["handle"] = _ranged(rng, design, (0.13, 0.28), short_handle=(0.03, 0.10),
+                          long_handle=(0.40, 0.70))
     p["section"] = _pick(rng, ("rect", "ellipse", "circle"))
     if heavy:
         p["section"], p["handle_width"] = "circle", _u(rng, 0.018, 0.030)
@@ -510,6 +529,8 @@ def _head_profile(kind: str, radius: float, depth: float, wall: float,
 
 
 def _build_scoop(p: Mapping[str, Any]) -> Built:
+    """A handled head resting on its bottom and its handle's end, x from the handle's end to
+    the head's tip."""
     stock = STOCKS[p["stock"]]
     width, length, wall = p["width"], p["length"], p["wall"]
     depth = p["depth"]
@@ -577,6 +598,8 @@ def _build_scoop(p: Mapping[str, Any]) -> Built:
 
 # ----------------------------------------------------------------------------- reach
 def _draw_reach(rng: np.random.Generator, design: str) -> dict[str, Any]:
+    """A platform's parameters: kind, material, depth (x), width (y), height and the kind's
+    own sizes [m]."""
     kinds = {"narrow_top": ("stand",), "heavy": ("block",), "tippy": ("pedestal",),
              "open": ("crate",), "low": ("block", "tub", "bench", "bucket"),
              "high": ("block", "tub", "bench", "bucket"), "wide": ("block", "tub", "bench")}
@@ -587,13 +610,8 @@ def _draw_reach(rng: np.random.Generator, design: str) -> dict[str, Any]:
     stock = _pick(rng, ("concrete", "oak") if design == "heavy" else stocks[kind])
     p: dict[str, Any] = {"kind": kind, "stock": stock}
     p["depth"] = _u(rng, 0.34, 0.56)
-    p["width"] = _u(rng, 0.47, 0.62) if design == "wide" else _u(rng, 0.34, 0.47)
-    if design == "low":
-        p["height"] = _u(rng, 0.05, 0.17)
-    elif design == "high":
-        p["height"] = _u(rng, 0.27, 0.42)
-    else:
-        p["height"] = _u(rng, 0.17, 0.27)
+    p["width"] = _ranged(rng, design, (0.34, 0.47), wide=(0.47, 0.62))
+    p["height"] = _ranged(rng, design, (0.17, 0.27), low=(0.05, 0.17), high=(0.27, 0.42))
     p["corner"] = _u(rng, 0.005, 0.04)
     p["wall"] = _u(rng, 0.004, 0.008)
     p["taper"] = _u(rng, 0.90, 1.0)
@@ -631,6 +649,8 @@ def _shell(depth: float, width: float, height: float, corner: float, wall: float
 
 
 def _build_reach(p: Mapping[str, Any]) -> Built:
+    """A platform standing on the floor, its footprint centred on the origin, x the push
+    direction."""
     stock = STOCKS[p["stock"]]
     d, w, h = p["depth"], p["width"], p["height"]
     kind = p["kind"]
@@ -728,6 +748,8 @@ def _draw_file(rng: np.random.Generator, task: str) -> dict[str, Any]:
 
 def _to_tool(name: str, built: Built, file: Mapping[str, Any], rng: np.random.Generator,
              metadata: dict[str, Any]) -> Tool:
+    """The Tool as a user would get it from the file: scanned (noise and holes from ``rng``),
+    moved to its file's origin, written in its units and axes and read back."""
     mesh, kps = built.mesh, dict(built.keypoints)
     scan = file["scan"]
     if scan:
