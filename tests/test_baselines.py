@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from toolanalogy_envs import Tool, make_tool
+from toolanalogy_envs.objects.appearance import Appearance, Finish
 from toolanalogy_reasoner.baselines import (
     BASELINE_NAMES,
     Baseline,
@@ -493,6 +494,11 @@ def test_renders_show_the_colours_the_names_say():
                                                         name="plain", metadata={}),
                               seed=SEED, views=("top",))["top"]
     assert plain.rgb[plain.mask].mean(axis=0)[2] < pink[2] * 255 - 40  # the default brown
+    cane = make_tool("shepherd_cane")  # the same name in another colour is not a cached render
+    green = Appearance(Finish((0.1, 0.8, 0.1)))
+    repainted = dataclasses.replace(cane, metadata={**cane.metadata, "appearance": green.to_json()})
+    again = render_tool_views(TASK, repainted, seed=SEED, views=("top",))["top"]
+    assert again.rgb[again.mask].mean(axis=0)[1] > pink[1] * 255 + 40
 
 
 def test_magic_is_not_run_on_reaching_which_has_no_keypoints_to_transfer():

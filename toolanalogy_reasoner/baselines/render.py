@@ -13,13 +13,14 @@
 Renders use MuJoCo's offscreen renderer on the env's own model (one env per tool, built with
 ``gym.make(env_id, tool=tool)`` and reset with the seed), without shadows or reflections, at
 224 x 224 pixels by default. Results are cached per process by (task, tool content, seed,
-view, size, framing), so several baselines ranking the same scene render it once.
+view, size, framing, appearance), so several baselines ranking the same scene render it once.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import functools
+import json
 import math
 from collections import OrderedDict
 from collections.abc import Mapping, Sequence
@@ -35,6 +36,7 @@ import mujoco
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from toolanalogy_envs.objects.appearance import tool_appearance
 from toolanalogy_reasoner.baselines.base import BaselineError, baseline_task
 from toolanalogy_reasoner.errors import ReasonerError
 
@@ -358,7 +360,8 @@ def render_tool_views(
         raise BaselineError(f"span must be a positive width in metres or None, got {span!r}")
     if isinstance(tool, str):
         tool = toolanalogy_envs.make_tool(tool)
-    base = (env_id, tool.content_hash, tool.name, int(seed), int(size),
+    look = json.dumps(tool_appearance(tool).to_json(), sort_keys=True)  # colours are not hashed
+    base = (env_id, tool.content_hash, tool.name, look, int(seed), int(size),
             None if span is None else round(float(span), 6))
     missing = [v for v in dict.fromkeys(views) if not (cache and (*base, v) in _CACHE)]
     if missing:
