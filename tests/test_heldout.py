@@ -98,6 +98,9 @@ def test_every_object_carries_its_tasks_keypoints_features_material_and_colour(t
         look = tool_appearance(tool)
         assert look == tool_appearance(tool.with_name("renamed")), name  # from the grammar
         assert tool.metadata["design"]["near_miss"] == HELDOUT[name].design
+        if task == "reach":  # as the library's platforms: the top outline's centre
+            np.testing.assert_allclose(tool.metadata["top_center"][2], tool.keypoints["top"][2],
+                                       atol=1e-9)
 
 
 @pytest.mark.parametrize("task, design, feature, low, high", [
@@ -159,3 +162,16 @@ def test_the_committed_tables_cover_every_object_with_ten_simulated_seeds(task):
         assert entry["n"] == 10 and entry["seeds"] == list(range(10)), name
         assert entry["label"] == ("suitable" if entry["n_success"] >= 5 else "unsuitable")
         assert entry["mass"] == pytest.approx(te.make_tool(name).mass)
+
+
+def test_the_docs_page_is_generated_from_the_grammar_and_the_tables(tools):
+    import importlib.util
+
+    script = DOCS.parent / "gen_heldout_docs.py"
+    spec = importlib.util.spec_from_file_location("gen_heldout_docs", script)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    page = DOCS.parent / "heldout.md"
+    assert page.read_text() == module.render_page(), "run python docs/gen_heldout_docs.py"
+    for task in TASKS:
+        assert (DOCS.parent / "heldout" / f"heldout_{task}.png").is_file()

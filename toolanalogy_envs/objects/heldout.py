@@ -310,6 +310,8 @@ class Built:
         features: The task's ground-truth features, measured on ``mesh``.
         hollow: It has a cavity or an open underside.
         closed_bottom: Its underside is closed (it gets a ``footprint`` keypoint).
+        top_center: A platform's centre of its top outline (3,) [m] (in mid-air over an open
+            crate), as the library's platforms carry it; None for sticks and spoons.
     """
 
     mesh: trimesh.Trimesh
@@ -319,6 +321,7 @@ class Built:
     features: dict[str, float]
     hollow: bool
     closed_bottom: bool = True
+    top_center: np.ndarray | None = None
 
 
 def _u(rng: np.random.Generator, lo: float, hi: float) -> float:
@@ -715,7 +718,7 @@ def _build_reach(p: Mapping[str, Any]) -> Built:
     if closed:
         keypoints["footprint"] = np.zeros(3)
     return Built(mesh, keypoints, mass, stock.friction, _platform_features(mesh, mass), hollow,
-                 closed_bottom=closed)
+                 closed_bottom=closed, top_center=np.array([0.0, 0.0, top_z]))
 
 
 def _platform_features(mesh: trimesh.Trimesh, mass: float) -> dict[str, float]:
@@ -763,6 +766,8 @@ def _to_tool(name: str, built: Built, file: Mapping[str, Any], rng: np.random.Ge
     mesh = mesh.copy()
     mesh.apply_translation(shift)
     kps = {k: np.asarray(v, dtype=float) + shift for k, v in kps.items()}
+    if built.top_center is not None:
+        metadata = {**metadata, "top_center": (built.top_center + shift).tolist()}
     if file["units"] == "m" and file["up"] == "z":
         tool = Tool.from_trimesh(mesh, mass=built.mass, keypoints=kps, name=name,
                                  friction=built.friction)
