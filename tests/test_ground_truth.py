@@ -154,3 +154,23 @@ def test_the_held_out_set_gets_its_own_tables_and_refuses_library_objects(tmp_pa
                      store=tmp_path / "s.sqlite", progress=False)
     with pytest.raises(SweepError, match="unknown object set 'zoo'; valid: library, heldout"):
         task_objects("pull", "zoo")
+
+
+def test_the_cli_labels_a_held_out_object_from_its_simulated_rollout(tmp_path, capsys):
+    """``gt --set heldout`` on one object and one seed: the table holds the physics' outcome."""
+    from toolanalogy_envs import make_tool, rollout
+    from toolanalogy_reasoner.cli import main
+
+    name = "heldout_pull_00"
+    code = main(["gt", "--task", "pull", "--set", "heldout", "--objects", name, "--seeds", "1",
+                 "--store", str(tmp_path / "s.sqlite"), "--out", str(tmp_path), "--workers", "0",
+                 "--no-progress"])
+    assert code == 0
+    assert "1 rollouts run" in capsys.readouterr().out
+    assert not (tmp_path / "gt_pull.json").exists()
+    entry = json.loads((tmp_path / "heldout_pull.json").read_text())[name]
+    direct = rollout("ToolPull-v0", make_tool(name), seed=0)
+    assert entry["successes"] == [direct.success] and entry["seeds"] == [0]
+    assert entry["label"] == label_for(float(direct.success))
+    assert entry["metrics"]["contact_reach"] == pytest.approx(direct.metrics["contact_reach"],
+                                                              abs=1e-6)
