@@ -15,6 +15,7 @@ import pathlib
 from collections.abc import Callable
 
 from toolanalogy_envs.errors import ToolError, UnknownNameError
+from toolanalogy_envs.objects.appearance import with_appearance
 from toolanalogy_envs.tool import Tool
 
 __all__ = [
@@ -33,6 +34,7 @@ _OBJECT_MODULES = (
     "toolanalogy_envs.objects.library_scoop",
     "toolanalogy_envs.objects.library_reach",
     "toolanalogy_envs.objects.zoo",
+    "toolanalogy_envs.objects.heldout",
 )
 
 
@@ -45,8 +47,9 @@ class ToolEntry:
         builder: Zero-argument function returning the Tool.
         tasks: Tasks the object is meant for (``"pull"``, ``"scoop"``, ``"reach"``).
         role: ``"source"`` (a task's source tool), ``"variant"`` (a test counterfactual),
-            ``"library"`` (an everyday candidate object) or ``"zoo"`` (a real-style mesh the
-            skills were not written for).
+            ``"library"`` (an everyday candidate object), ``"zoo"`` (a real-style mesh the
+            skills were not written for) or ``"heldout"`` (the held-out set's generated
+            objects, :mod:`toolanalogy_envs.objects.heldout`).
         description: One line for humans.
     """
 
@@ -59,8 +62,9 @@ class ToolEntry:
 
 _REGISTRY: dict[str, ToolEntry] = {}
 #: What a registered tool is for: a task's source tool, a test counterfactual of it, an
-#: everyday library object, or a real-style zoo mesh (toolanalogy_envs.objects.zoo).
-ROLES = ("source", "variant", "library", "zoo")
+#: everyday library object, a real-style zoo mesh (toolanalogy_envs.objects.zoo), or a
+#: held-out object (toolanalogy_envs.objects.heldout).
+ROLES = ("source", "variant", "library", "zoo", "heldout")
 
 
 def register_tool(name: str, *, tasks: tuple[str, ...], role: str, description: str = ""):
@@ -102,11 +106,15 @@ def tool_names(*, task: str | None = None, role: str | None = None) -> list[str]
 @functools.lru_cache(maxsize=128)
 def _build(name: str) -> Tool:
     tool = _REGISTRY[name].builder()
-    return tool if tool.name == name else tool.with_name(name)
+    return with_appearance(tool if tool.name == name else tool.with_name(name))
 
 
 def make_tool(name: str) -> Tool:
-    """Build a registered tool by name (cached; Tools are immutable)."""
+    """Build a registered tool by name (cached; Tools are immutable).
+
+    A tool with a named appearance (:mod:`toolanalogy_envs.objects.appearance`) carries it in
+    ``metadata["appearance"]``, so a renamed copy renders the same.
+    """
     _load_modules()
     if name not in _REGISTRY:
         raise UnknownNameError("tool", name, sorted(_REGISTRY))
