@@ -1,4 +1,4 @@
-"""Tests for geometry/ (chamfer.py, align.py)."""
+"""Tests for geometry/ (chamfer.py, align.py, pca.py, surface.py)."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ from toolanalogy_reasoner.geometry import (
     CloudBatch,
     DepthVisibility,
     EmptyCloudError,
+    FixedSampler,
     GeometryError,
     NonFiniteCloudError,
     align,
@@ -22,6 +23,7 @@ from toolanalogy_reasoner.geometry import (
     batch_chamfer,
     chamfer_distance,
     facing_mask,
+    facing_weights,
     foreshortened_mask,
     icp,
     invert,
@@ -33,6 +35,7 @@ from toolanalogy_reasoner.geometry import (
     visible_mask,
     weighted_chamfer,
 )
+from toolanalogy_reasoner.geometry.pca import xy_axis_angle, yaw_candidates
 
 
 def _grid(spacing: float = 0.01, n: int = 8) -> np.ndarray:
@@ -290,3 +293,66 @@ def test_icp_with_a_pinned_height_solves_yaw_and_xy_only():
     np.testing.assert_allclose(out.transform, truth, atol=1e-3)
     with pytest.raises(GeometryError, match="se2z"):
         icp(src, tgt, init, mode="se3", fixed_z=0.7)
+
+
+def test_facing_weights_are_the_cosine_the_foreshortened_mask_keeps_in_proportion_to():
+    box = trimesh.creation.box((0.2, 0.2, 0.2))
+    pts, nrm = sample_surface(box, 20000, np.random.default_rng(7))
+    d = np.array([3.0, 0.0, 1.0]) / math.sqrt(10.0)
+    cam = 1000.0 * d
+    weights = facing_weights(pts, nrm, cam)
+    kept = foreshortened_mask(pts, nrm, cam)
+    assert np.all(weights[~facing_mask(pts, nrm, cam)] == 0.0)
+    for axis in (0, 2):
+        face = nrm[:, axis] > 0.99
+        np.testing.assert_allclose(weights[face], d[axis], atol=1e-3)
+        assert kept[face].mean() == pytest.approx(weights[face].mean(), abs=0.03)
+    plain = facing_weights(pts, nrm, cam, foreshorten=False)
+    np.testing.assert_array_equal(plain, facing_mask(pts, nrm, cam).astype(float))
+
+
+def test_a_fixed_sampler_gives_sample_surface_on_its_mesh_and_moves_with_the_vertices():
+    mesh = _l_shape()
+    sampler = FixedSampler(mesh.vertices, mesh.faces, 500, np.random.default_rng(4))
+    pts, nrm = sample_surface(mesh, 500, np.random.default_rng(4))
+    surf = sampler.surface(mesh.vertices)
+    np.testing.assert_allclose(surf.points, pts, atol=1e-12)
+    np.testing.assert_allclose(surf.normals, nrm, atol=1e-12)
+    np.testing.assert_allclose(surf.weights, 1.0)
+    # Stretched along x: every sample keeps its face and barycentric place, and its weight
+    # is its face's area ratio.
+    stretch = np.diag([2.0, 1.0, 1.0])
+    moved = sampler.surface(mesh.vertices @ stretch)
+    np.testing.assert_allclose(moved.points, pts @ stretch, atol=1e-12)
+    stretched = mesh.copy()
+    stretched.apply_transform(np.diag([2.0, 1.0, 1.0, 1.0]))
+    ratio = stretched.area_faces / mesh.area_faces
+    np.testing.assert_allclose(moved.weights, ratio[sampler.face_of], rtol=1e-9)
+    assert moved.area == pytest.approx(stretched.area)
+    # The barycentric map carries a vertex derivative to the samples.
+    np.testing.assert_allclose(sampler.map(mesh.vertices @ (stretch - np.eye(3))),
+                               moved.points - surf.points, atol=1e-12)
+    assert sampler.matches(mesh.faces) and not sampler.matches(mesh.faces[:-1])
+    with pytest.raises(GeometryError, match="expected vertices"):
+        sampler.surface(mesh.vertices[:-1])
+    with pytest.raises(GeometryError, match="at least 1"):
+        FixedSampler(mesh.vertices, mesh.faces, 0, np.random.default_rng(0))
+
+
+def test_yaw_candidates_from_a_summary_equal_the_pca_candidates():
+    mesh = _l_shape()
+    src, _ = sample_surface(mesh, 800, np.random.default_rng(12))
+    target = apply_transform(_pose(1.1, (0.3, -0.2, 0.05)), src)[:500]
+    tilt = np.diag([1.0, -1.0, -1.0])
+    for rot in (np.eye(3), tilt):
+        tilted = src @ rot.T
+        summary = yaw_candidates(target, source_angle=xy_axis_angle(tilted),
+                                 source_centroid=src.mean(axis=0), tilt=rot,
+                                 source_top=float(tilted[:, 2].max()))
+        full = pca_candidates(src, target, mode="se2z", tilts=(rot,))
+        np.testing.assert_allclose(np.asarray(summary), np.asarray(full), atol=1e-12)
+    pinned = yaw_candidates(target, source_angle=0.0, source_centroid=np.zeros(3),
+                            tilt=np.eye(3), fixed_z=0.25)
+    assert all(c[2, 3] == 0.25 for c in pinned)
+    with pytest.raises(GeometryError, match="source_top or fixed_z"):
+        yaw_candidates(target, source_angle=0.0, source_centroid=np.zeros(3), tilt=np.eye(3))

@@ -35,6 +35,7 @@ from toolanalogy_reasoner.geometry.chamfer import (
     chamfer_distance,
     directed_distances,
     facing_mask,
+    facing_weights,
     foreshortened_mask,
     sample_surface,
     subsample,
@@ -42,6 +43,7 @@ from toolanalogy_reasoner.geometry.chamfer import (
     visible_mask,
     weighted_chamfer,
 )
+from toolanalogy_reasoner.geometry.surface import FixedSampler, Surface
 
 __all__ = [
     "MODES",
@@ -49,8 +51,10 @@ __all__ = [
     "CloudBatch",
     "DepthVisibility",
     "EmptyCloudError",
+    "FixedSampler",
     "GeometryError",
     "NonFiniteCloudError",
+    "Surface",
     "align",
     "apply_transform",
     "as_cloud",
@@ -58,6 +62,7 @@ __all__ = [
     "chamfer_distance",
     "directed_distances",
     "facing_mask",
+    "facing_weights",
     "foreshortened_mask",
     "icp",
     "invert",

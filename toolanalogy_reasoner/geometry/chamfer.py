@@ -42,6 +42,7 @@ __all__ = [
     "chamfer_distance",
     "directed_distances",
     "facing_mask",
+    "facing_weights",
     "foreshortened_mask",
     "sample_surface",
     "subsample",
@@ -333,6 +334,30 @@ def foreshortened_mask(points: np.ndarray, normals: np.ndarray, camera: np.ndarr
     cos = np.einsum("ij,ij->i", normals, ray) / np.maximum(dist, 1e-12)
     threshold = (np.arange(len(points)) * _GOLDEN) % 1.0
     return (cos > 0.0) & (threshold < cos)
+
+
+def facing_weights(points: np.ndarray, normals: np.ndarray, camera: np.ndarray, *,
+                   foreshorten: bool = True) -> np.ndarray:
+    """Weights (n,) of points as a camera samples them: ``cos`` of the angle between each
+    outward normal and the line of sight where it faces the camera, 0 where it faces away.
+
+    The expected value of :func:`foreshortened_mask` (which keeps a point with probability
+    ``cos``): a mean weighted by it changes smoothly as the camera or the points move, where
+    the thinned mean jumps as points cross their thresholds. With ``foreshorten=False`` the
+    weights are :func:`facing_mask` as 0 / 1.
+
+    Args:
+        points: (n, 3) [m], in the camera's frame of reference.
+        normals: (n, 3) unit outward normals.
+        camera: Camera position (3,) [m].
+    """
+    cam = np.asarray(camera, dtype=np.float64).reshape(3)
+    ray = cam[None, :] - points
+    cos = np.einsum("ij,ij->i", normals, ray)
+    if not foreshorten:
+        return (cos > 0.0).astype(np.float64)
+    dist = np.sqrt(np.einsum("ij,ij->i", ray, ray))
+    return np.maximum(cos, 0.0) / np.maximum(dist, 1e-12)
 
 
 def visible_mask(points: np.ndarray, normals: np.ndarray, camera: np.ndarray, *,

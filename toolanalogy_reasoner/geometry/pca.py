@@ -7,9 +7,7 @@ import math
 
 import numpy as np
 
-from toolanalogy_reasoner.geometry.chamfer import (
-    as_cloud,
-)
+from toolanalogy_reasoner.geometry.chamfer import GeometryError, as_cloud
 from toolanalogy_reasoner.geometry.transforms import (
     FixedZ,
     _check_mode,
@@ -18,7 +16,7 @@ from toolanalogy_reasoner.geometry.transforms import (
     rotation_z,
 )
 
-__all__ = ["pca_candidates", "pca_frame"]
+__all__ = ["pca_candidates", "pca_frame", "xy_axis_angle", "yaw_candidates"]
 
 
 def pca_frame(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -51,7 +49,8 @@ def _signed_permutations() -> list[np.ndarray]:
 _PERMUTATIONS = _signed_permutations()
 
 
-def _xy_axis_angle(points: np.ndarray) -> float:
+def xy_axis_angle(points: np.ndarray) -> float:
+    """Angle [rad] of a cloud's (n, 3) major principal axis in the xy plane, about z."""
     xy = points[:, :2] - points[:, :2].mean(axis=0)
     cov = xy.T @ xy / max(len(xy) - 1, 1)
     values, vectors = np.linalg.eigh(cov)
@@ -84,10 +83,10 @@ def pca_candidates(source: np.ndarray, target: np.ndarray, *, mode: str = "se3",
             rot = a_t @ perm @ a_s.T
             out.append(_homogeneous(rot, c_t - rot @ c_s))
         return out
-    theta_t = _xy_axis_angle(tgt)
+    theta_t = xy_axis_angle(tgt)
     for tilt in tilts:
         tilted = src @ np.asarray(tilt, dtype=np.float64).T
-        theta_s = _xy_axis_angle(tilted)
+        theta_s = xy_axis_angle(tilted)
         for k in range(4):
             rot = rotation_z(theta_t - theta_s + k * math.pi / 2) @ tilt
             moved = src @ rot.T
@@ -98,3 +97,38 @@ def pca_candidates(source: np.ndarray, target: np.ndarray, *, mode: str = "se3",
             out.append(_homogeneous(rot, trans))
     return out
 
+
+def yaw_candidates(target: np.ndarray, *, source_angle: float, source_centroid: np.ndarray,
+                   tilt: np.ndarray, source_top: float | None = None,
+                   fixed_z: float | None = None) -> list[np.ndarray]:
+    """The ``"se2z"`` starts of :func:`pca_candidates` from a summary of the source.
+
+    For a source scored against many targets (the classifier's start surfaces): its tilted
+    cloud's xy axis angle [rad] (:func:`xy_axis_angle`), its centroid (3,) [m] before the
+    tilt, and either the top of the tilted cloud [m] (the height is matched at the top) or a
+    pinned height ``fixed_z`` [m].
+
+    Args:
+        target: The target cloud (n, 3) [m].
+        source_angle: See above.
+        source_centroid: See above.
+        tilt: The source's fixed tilt (3, 3).
+        source_top: See above; needed without ``fixed_z``.
+        fixed_z: See above.
+
+    Returns:
+        Four transforms (4, 4): the yaws that align the major axes, and their quarter turns.
+    """
+    tgt = as_cloud(target, "target cloud")
+    if fixed_z is None and source_top is None:
+        raise GeometryError("yaw_candidates needs source_top or fixed_z to set the height")
+    theta_t = xy_axis_angle(tgt)
+    centre = tgt[:, :2].mean(axis=0)
+    out = []
+    for k in range(4):
+        rot = rotation_z(theta_t - source_angle + k * math.pi / 2) @ np.asarray(tilt, float)
+        trans = np.empty(3)
+        trans[:2] = centre - (rot @ np.asarray(source_centroid, float))[:2]
+        trans[2] = tgt[:, 2].max() - float(source_top) if fixed_z is None else float(fixed_z)
+        out.append(_homogeneous(rot, trans))
+    return out
