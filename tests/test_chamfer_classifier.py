@@ -109,6 +109,53 @@ def test_fast_fit_recovers_every_causal_feature_of_held_out_tools(features, held
         assert np.quantile(err, 0.9) < step / 2, f"{name}: 90th percentile {err} too large"
 
 
+def test_joint_fit_recovers_every_causal_feature_of_held_out_tools(features, held_out,
+                                                                    classifier):
+    """The joint Gauss-Newton search meets the fast optimiser's tolerance on the same 30
+    sticks, with far fewer live edits than the paper's search."""
+    errors = {n: [] for n in CAUSAL}
+    for truth, cloud, _ in held_out:
+        fit = classifier.fit(cloud, camera=CAMERA, method="joint")
+        assert fit.method == "joint"
+        assert fit.edits < 60
+        for name in CAUSAL:
+            true = features[name].measure(truth)
+            errors[name].append(abs(features[name].measure(fit.tool) - true))
+    for name in CAUSAL:
+        err = np.asarray(errors[name])
+        step = _step(features[name])
+        assert err.max() < step, f"{name}: worst error {err.max():.4g} >= one sweep step"
+        assert np.quantile(err, 0.9) < step / 2, f"{name}: 90th percentile {err} too large"
+
+
+def test_the_joint_fit_is_deterministic(classifier, held_out):
+    _, cloud, _ = held_out[5]
+    a = classifier.fit(cloud, camera=CAMERA, method="joint")
+    b = classifier.fit(cloud, camera=CAMERA, method="joint")
+    assert a.sliders == b.sliders
+    np.testing.assert_array_equal(a.transform, b.transform)
+
+
+def test_an_editor_that_changes_the_faces_sends_the_joint_fit_to_the_sequential_search(
+        stick, features, held_out):
+    """The joint search's fixed samples need every edit to keep the source's faces; an editor
+    that reorders them for some settings gets the sequential search (and says so)."""
+    import dataclasses
+
+    import trimesh
+
+    def reordering(tool, sliders):
+        edited = edit(tool, sliders)
+        if not any(s > 0 for s in sliders.values()):
+            return edited
+        mesh = trimesh.Trimesh(edited.mesh.vertices, edited.mesh.faces[::-1], process=False)
+        return dataclasses.replace(edited, mesh=mesh)
+
+    clf = ChamferClassifier(stick, features, RANGES, editor=reordering)
+    fit = clf.fit(held_out[0][1], camera=CAMERA, method="joint")
+    assert fit.method == "sequential"
+
+
 def test_suitability_agrees_with_the_true_values_away_from_boundaries(features, held_out,
                                                                       held_out_results):
     agree = 0
@@ -329,8 +376,10 @@ def test_an_occlusion_test_that_hides_nothing_changes_nothing(classifier, held_o
         classifier.fit(cloud, visibility=lambda pts: np.ones(len(pts), dtype=bool))
 
 
+@pytest.mark.parametrize("method", ["sequential", "joint"])
 def test_a_blade_longer_than_the_shaft_is_found_with_the_base_pinned_to_the_table(stick,
-                                                                                  features):
+                                                                                  features,
+                                                                                  method):
     """PCA takes the longer blade for the shaft; the multi-start must still find the stick.
 
     A 25 cm shaft with a 35 cm blade at 100 deg (the source: 42 cm and 20 cm). Fitted with
@@ -346,7 +395,7 @@ def test_a_blade_longer_than_the_shaft_is_found_with_the_base_pinned_to_the_tabl
     cloud, pose = _observe(truth, rng)
     mesh = truth.mesh.copy()
     mesh.apply_transform(pose)
-    fit = clf.fit(cloud, camera=CAMERA, method="sequential",
+    fit = clf.fit(cloud, camera=CAMERA, method=method,
                   support_height=float(mesh.bounds[0, 2]))
     for name in names:
         f = features[name]

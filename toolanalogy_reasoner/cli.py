@@ -377,10 +377,11 @@ def _add_select(sub: argparse._SubParsersAction) -> None:
                    help="scene seed for observing (and executing) the objects (default 0)")
     p.add_argument("--objects", nargs="+", default=None, metavar="NAME",
                    help="only these candidates (default: the task's library objects)")
-    p.add_argument("--method", default=None, choices=["sequential", "fast"],
+    p.add_argument("--method", default=None, choices=["sequential", "fast", "joint"],
                    help="classifier optimiser (default sequential, the paper's search; fast is "
                    "a precomputed lattice and a short refinement: about half the time, a little "
-                   "less accurate)")
+                   "less accurate; joint is Gauss-Newton over pose and sliders at once: about a "
+                   "tenth of the time)")
     p.add_argument("--complete", action="store_true",
                    help="complete each cloud by mirror symmetry before fitting")
     p.add_argument("--no-vlm", action="store_true",
@@ -423,7 +424,7 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--generated-observed", type=int, default=None, metavar="N",
                    help="generated objects Ours also observes and classifies from pixels "
                    "(default 200; every one is checked with its measured values)")
-    p.add_argument("--classifier", choices=("sequential", "fast"), default=None,
+    p.add_argument("--classifier", choices=("sequential", "fast", "joint"), default=None,
                    help="Ours' Chamfer optimiser (default: the one `toolanalogy select` uses)")
     p.add_argument("--gt-seeds", type=int, default=None, metavar="N",
                    help="rollouts per library object for its label (default 10; --quick 3)")

@@ -70,8 +70,8 @@ class BenchConfig:
             0: everything in this process).
         store: Result store path (None: the default ``~/.cache/toolanalogy/sweeps.sqlite``).
         suggester: Feature suggester of the training (``"offline"`` or ``"vlm"``).
-        classifier: Chamfer optimiser of Ours, ``"fast"`` or ``"sequential"`` (default: the
-            Selector's, see above).
+        classifier: Chamfer optimiser of Ours, ``"fast"``, ``"sequential"`` or ``"joint"``
+            (default: the Selector's, see above).
         vlm_second_opinion: Let Ours ask the VLM boundary classifier about hollow-looking
             objects when an endpoint is configured.
         ablation_seed: Seed of the generated objects' slider draws.
@@ -129,8 +129,8 @@ class BenchConfig:
                                          or self.workers < 0):
             raise BenchError(f"workers must be an integer >= 0 (0 runs everything in this "
                              f"process), got {self.workers!r}")
-        if self.classifier not in ("fast", "sequential"):
-            raise BenchError(f"classifier must be 'fast' or 'sequential', got "
+        if self.classifier not in ("fast", "sequential", "joint"):
+            raise BenchError(f"classifier must be 'fast', 'sequential' or 'joint', got "
                              f"{self.classifier!r}")
 
     def n_generated(self, task: str) -> int:

@@ -17,6 +17,8 @@ One module per stage:
   refinement (``method="sequential"``).
 * :mod:`.fast`: the same kind of search on a lattice precomputed once per classifier
   (``method="fast"``).
+* :mod:`.joint`: Gauss-Newton over the pose and the sliders at once, on surface samples that
+  move with the edit (``method="joint"``).
 * :mod:`.classifier`: :class:`ChamferClassifier`, which fits, measures and hands the values to
   the decision rule (:mod:`toolanalogy_reasoner.classify.decision`).
 

@@ -26,6 +26,7 @@ from toolanalogy_reasoner.classify.chamfer.fast import (
     lattice_levels,
     search_fast,
 )
+from toolanalogy_reasoner.classify.chamfer.joint import SurfaceModel, search_joint
 from toolanalogy_reasoner.classify.chamfer.objective import (
     Candidate,
     CandidateMaker,
@@ -68,7 +69,7 @@ class FitResult:
         seconds: Wall time of the fit [s] (without a lattice build).
         evaluations: Candidate clouds scored.
         edits: Live edits made during this fit (lattice nodes built earlier not counted).
-        method: ``"fast"`` or ``"sequential"``.
+        method: ``"joint"``, ``"fast"`` or ``"sequential"``.
     """
 
     sliders: dict[str, float]
@@ -212,6 +213,7 @@ class ChamferClassifier:
         self._maker = CandidateMaker(source_tool, table, self.fit_features, config, editor)
         self._lattice: Lattice | None = None
         self._starts: list[Candidate] | None = None
+        self._surfaces: SurfaceModel | None = None
         self.prepare_seconds = 0.0
 
     def _checked_ranges(self, working_ranges: Mapping[str, Sequence[float] | None]
@@ -278,6 +280,13 @@ class ChamferClassifier:
             self._starts = start_nodes(self._maker)
         return self._starts
 
+    def surface_model(self) -> SurfaceModel:
+        """The joint optimiser's fixed sampler and start surfaces, built once per classifier
+        (:class:`~.joint.SurfaceModel`)."""
+        if self._surfaces is None:
+            self._surfaces = SurfaceModel(self._maker, self.start_nodes())
+        return self._surfaces
+
     def prepare(self) -> float:
         """Build the fast optimiser's lattice and the multi-start nodes (once per classifier);
         the wall time [s].
@@ -306,7 +315,9 @@ class ChamferClassifier:
             camera: The camera's position (3,) [m] in the same frame, for visibility-aware
                 scoring (see :mod:`.objective`); None if unknown.
             completed: The cloud was completed (e.g. by symmetry) and covers the whole object.
-            method: ``"fast"`` (precomputed lattice) or ``"sequential"`` (the paper's search).
+            method: ``"fast"`` (precomputed lattice), ``"sequential"`` (the paper's search) or
+                ``"joint"`` (Gauss-Newton over pose and sliders at once, :mod:`.joint`; an
+                editor whose edits change the mesh's faces falls back to ``"sequential"``).
             visibility: Optional occlusion test ``visibility(points (m, 3)) -> (m,) bool`` in
                 the cloud's frame, e.g. a
                 :class:`~toolanalogy_reasoner.geometry.DepthVisibility` built from the depth
@@ -333,13 +344,17 @@ class ChamferClassifier:
         cloud = as_cloud(points, "observed point cloud")
         cam = self._camera(camera, visibility)
         support = self._support(support_height)
+        if method == "joint" and not self.surface_model().usable:
+            method = "sequential"  # an editor that changes the faces: no fixed samples
         if method == "fast":
             self.prepare()
         else:
             self.start_nodes()
         start = time.perf_counter()
         problem = Problem(cloud, cam, completed, self.config, visibility, support)
-        if method == "fast":
+        if method == "joint":
+            best, transform, edits = search_joint(problem, self._maker, self.surface_model())
+        elif method == "fast":
             assert self._lattice is not None
             best, transform, edits = search_fast(problem, self._maker, self._lattice)
         else:
@@ -401,7 +416,7 @@ class ChamferClassifier:
             physical: Estimates of other physical features ``{name: value}`` [unit].
             camera: Camera position (3,) [m] in the cloud's frame, or None.
             completed: The cloud was completed and covers the whole object.
-            method: ``"fast"`` or ``"sequential"``.
+            method: ``"fast"``, ``"sequential"`` or ``"joint"`` (see :meth:`fit`).
             name: The object's name, carried into the result.
             visibility: Optional occlusion test (see :meth:`fit`).
             support_height: Height [m] of the surface under the object (see :meth:`fit`).

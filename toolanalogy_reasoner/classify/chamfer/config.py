@@ -9,7 +9,7 @@ from toolanalogy_reasoner.geometry.align import MODES
 
 __all__ = ["METHODS", "FitConfig"]
 
-METHODS = ("fast", "sequential")
+METHODS = ("joint", "fast", "sequential")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -94,6 +94,21 @@ class FitConfig:
             sliders; lattice 625 nodes, coarse 81): without it 29 of 30 had a value more than
             one sweep step off, with it 2 (CPU per object 0.3 -> 1.2 s; the sequential
             search: 0 of 30, 2.2 s).
+        joint_probe_points: Observed points (and about as many visible model samples) that
+            score every (start node, PCA pose) pair of the joint optimiser's multi-start, with
+            each distance capped at 5 cm; a first, coarse ranking.
+        joint_candidates: (node, PCA pose) pairs of the joint optimiser's multi-start that
+            get pose-only steps on the coarse points (the rest are ranked without iterating).
+        joint_starts: Start nodes the joint optimiser's Gauss-Newton search is run from; the
+            lowest objective wins.
+        joint_iterations: Most Gauss-Newton steps (kept or not) per joint search.
+        jacobian_step: Slider step of the finite differences that start the joint search's
+            vertex derivatives (one edit per slider).
+        joint_max_step: Largest slider change of one joint step.
+        joint_scales: Multiples of each Gauss-Newton step tried (on the vertices' linear
+            prediction, no edit); the best is edited and kept if it lowers the objective.
+        joint_tolerance: A joint search stops once a kept step lowers the objective by less
+            than this [m].
         seed: Seed of every Generator the fit uses (subsampling and surface sampling).
     """
 
@@ -137,6 +152,14 @@ class FitConfig:
     fast_refine_steps: tuple[float, ...] = (0.1, 0.04)
     surfels: bool = True
     foreshortening: bool = True
+    joint_probe_points: int = 48
+    joint_candidates: int = 12
+    joint_starts: int = 2
+    joint_iterations: int = 16
+    jacobian_step: float = 0.05
+    joint_max_step: float = 0.25
+    joint_scales: tuple[float, ...] = (1.0, 2.0, 4.0)
+    joint_tolerance: float = 1e-7
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -145,7 +168,8 @@ class FitConfig:
                                       f"{', '.join(MODES)}")
         for name in ("model_points", "reverse_points", "observed_points", "coarse_points",
                      "dense_observed_points", "final_points", "grid_values",
-                     "passes", "lattice_cap", "max_levels", "rounds", "initial_starts"):
+                     "passes", "lattice_cap", "max_levels", "rounds", "initial_starts",
+                     "joint_candidates", "joint_starts", "joint_probe_points"):
             if int(getattr(self, name)) < 1:
                 raise ClassificationError(f"FitConfig.{name} must be >= 1, got "
                                           f"{getattr(self, name)}")
@@ -159,6 +183,9 @@ class FitConfig:
         if self.start_levels < 0 or self.start_keep < 1 or self.start_cap < 1:
             raise ClassificationError("FitConfig.start_levels must be >= 0 and start_keep, "
                                       "start_cap >= 1")
+        if not (0.0 < self.jacobian_step <= 0.5 and 0.0 < self.joint_max_step <= 2.0):
+            raise ClassificationError("FitConfig.jacobian_step must be in (0, 0.5] and "
+                                      "joint_max_step in (0, 2] (slider units)")
         for name in ("refine_steps", "fast_refine_steps"):
             steps = tuple(getattr(self, name))
             if any(not (0.0 < float(h) <= 1.0) for h in steps):

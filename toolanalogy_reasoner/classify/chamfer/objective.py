@@ -245,22 +245,26 @@ class CandidateMaker:
         return {self.features[n]: float(s) for n, s in zip(self.fit_features, sliders,
                                                             strict=True)}
 
+    def surface(self, sliders: Sequence[float]) -> tuple[trimesh.Trimesh, Tool | None] | None:
+        """The edited surface of one slider setting (k,), and the edited Tool when the editor
+        had to build one; None if the editor refuses the setting."""
+        if not self.fit_features:
+            return self.source_tool.mesh, self.source_tool
+        try:
+            if self._edit_mesh is not None:
+                return self._edit_mesh(self.source_tool, self.sliders_map(sliders)), None
+            tool = self._edit(self.source_tool, self.sliders_map(sliders))
+        except ReasonerError:
+            return None
+        return tool.mesh, tool
+
     def candidate(self, sliders: Sequence[float]) -> Candidate | None:
         """Edit, sample and index one slider setting; None if the editor refuses it."""
         sliders = tuple(float(np.clip(s, -1.0, 1.0)) for s in sliders)
-        tool = None
-        if not self.fit_features:
-            tool = self.source_tool
-            mesh = tool.mesh
-        else:
-            try:
-                if self._edit_mesh is not None:
-                    mesh = self._edit_mesh(self.source_tool, self.sliders_map(sliders))
-                else:
-                    tool = self._edit(self.source_tool, self.sliders_map(sliders))
-                    mesh = tool.mesh
-            except ReasonerError:
-                return None
+        edited = self.surface(sliders)
+        if edited is None:
+            return None
+        mesh, tool = edited
         pts, nrm = sample_surface(mesh, self.config.model_points,
                                   np.random.default_rng(self.config.seed))
         radius = math.sqrt(float(mesh.area) / (math.pi * len(pts)))
