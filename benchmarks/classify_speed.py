@@ -1,17 +1,20 @@
-"""Classification speed: the paper's sequential Chamfer search vs the fast lattice optimiser.
+"""Classification speed: the paper's sequential Chamfer search vs the lattice and joint optimisers.
 
 For each task, the source tool is edited to random causal sliders (objects the classifier
 never saw), placed on the table at a random yaw, and observed in one partial view
 (:func:`~toolanalogy_reasoner.geometry.synthetic_view`, 1 mm noise). Each object is then
-classified twice in the same run, with ``method="sequential"`` (the paper's procedure: per
-feature an 11-value grid, two passes, every candidate edited, sampled and re-aligned) and
-``method="fast"`` (the precomputed lattice, see ``classify/chamfer.py``). Printed per task:
+classified three times in the same run: ``method="sequential"`` (the paper's procedure: per
+feature an 11-value grid, two passes, every candidate edited, sampled and re-aligned),
+``method="fast"`` (the precomputed lattice, ``classify/chamfer/fast.py``) and
+``method="joint"`` (Gauss-Newton over pose and sliders at once, ``classify/chamfer/joint.py``).
+Printed per task:
 
-* the fast optimiser's one-off lattice build (once per causal model, not per object);
-* the classification time per object for both (median and fastest, wall clock; median CPU),
-  and their ratio (target: fast <= 0.25 s per object on every task; the paper reports 12 s for
-  pull and scoop and 120 s for reach);
-* the mean absolute error of each inferred causal feature, for both.
+* the one-off builds (once per causal model, not per object): the fast optimiser's lattice,
+  and the joint optimiser's start surfaces;
+* the classification time per object for each (median and fastest, wall clock; median CPU),
+  and each one's speed-up over the sequential search, the baseline (target: <= 0.25 s per
+  object on every task; the paper reports 12 s for pull and scoop and 120 s for reach);
+* the mean absolute error of each inferred causal feature, for each.
 
 The causal features and working ranges come from ``--model`` files when given; otherwise the
 defaults below (the features the issue expects discovery to find; ranges are placeholders,
@@ -96,7 +99,7 @@ def _run(clf, features, objects, method: str) -> dict[str, object]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter,
-                                     epilog="Targets: fast <= 0.25 s per object on every task.")
+                                     epilog="Target: <= 0.25 s per object on every task.")
     parser.add_argument("--tasks", default="pull,scoop,reach",
                         help="comma-separated tasks (default: %(default)s)")
     parser.add_argument("--objects", type=int, default=5,
@@ -120,31 +123,39 @@ def main(argv: list[str] | None = None) -> int:
     for task in tasks:
         tool, features, clf = _classifier(task, models.get(task))
         prepare = clf.prepare()
+        start = time.perf_counter()
+        clf.surface_model()
+        joint_prepare = time.perf_counter() - start
         objects = _objects(tool, features, clf.fit_features, args.objects, rng)
-        seq = _run(clf, features, objects, "sequential")
-        fast = _run(clf, features, objects, "fast")
-        ratio = seq["median_s"] / fast["median_s"]
-        cpu_ratio = seq["median_cpu_s"] / max(fast["median_cpu_s"], 1e-9)
-        if fast["median_s"] <= 0.25:
-            verdict = "met"
-        elif fast["median_cpu_s"] <= 0.25:
-            verdict = "met on CPU time; wall time is inflated by the machine's load"
-        else:
-            verdict = "missed"
+        results = {m: _run(clf, features, objects, m) for m in ("sequential", "fast", "joint")}
+        seq = results["sequential"]
         print(f"\n{task} ({SOURCES[task]}; fitting {', '.join(clf.fit_features)}; "
               f"{args.objects} objects)")
-        print(f"  lattice build (once per model): {prepare:.2f} s, "
-              f"{len(clf.lattice_levels()) ** len(clf.fit_features)} nodes")
-        for label, res in (("sequential (paper)", seq), ("fast lattice", fast)):
+        print(f"  one-off builds (once per model): lattice {prepare:.2f} s, "
+              f"{len(clf.lattice_levels()) ** len(clf.fit_features)} nodes; joint start "
+              f"surfaces {joint_prepare:.2f} s")
+        labels = {"sequential": "sequential (paper)", "fast": "fast lattice",
+                  "joint": "joint Gauss-Newton"}
+        entry = {"prepare_s": prepare, "joint_prepare_s": joint_prepare,
+                 "features": list(clf.fit_features)}
+        for method, res in results.items():
             errs = ", ".join(f"{n} {e:.4g}" for n, e in res["mean_abs_error"].items())
-            print(f"  {label:19s} median {res['median_s']:.3f} s/object (fastest "
+            res["ratio"] = seq["median_s"] / res["median_s"]
+            res["cpu_ratio"] = seq["median_cpu_s"] / max(res["median_cpu_s"], 1e-9)
+            if res["median_s"] <= 0.25:
+                res["verdict"] = "met"
+            elif res["median_cpu_s"] <= 0.25:
+                res["verdict"] = "met on CPU time; wall time is inflated by the machine's load"
+            else:
+                res["verdict"] = "missed"
+            print(f"  {labels[method]:19s} median {res['median_s']:.3f} s/object (fastest "
                   f"{res['min_s']:.3f} s, median CPU {res['median_cpu_s']:.3f} s); "
                   f"mean |error|: {errs}")
-        print(f"  speed-up {ratio:.1f}x wall, {cpu_ratio:.1f}x CPU; 0.25 s/object target: "
-              f"{verdict}")
-        report["tasks"][task] = {"prepare_s": prepare, "sequential": seq, "fast": fast,
-                                 "ratio": ratio, "cpu_ratio": cpu_ratio, "verdict": verdict,
-                                 "features": list(clf.fit_features)}
+            if method != "sequential":
+                print(f"  {'':19s} speed-up {res['ratio']:.1f}x wall, {res['cpu_ratio']:.1f}x "
+                      f"CPU; 0.25 s/object target: {res['verdict']}")
+            entry[method] = res
+        report["tasks"][task] = entry
     if args.json:
         with open(args.json, "w", encoding="utf-8") as handle:
             json.dump(report, handle, indent=2)
