@@ -226,6 +226,13 @@ def test_config_refuses_unknown_tasks_methods_and_bad_counts():
     with pytest.raises(BenchError, match="generated_seeds"):
         BenchConfig(generated_seeds=1)
     assert BenchConfig(tasks=("ToolReach-v0",)).tasks == ("reach",)
+    with pytest.raises(BenchError, match="executor must be"):
+        BenchConfig(executor="dask")
+    with pytest.raises(BenchError, match="needs executor='ray'"):
+        BenchConfig(ray_address="auto")
+    with pytest.raises(BenchError, match="classifier must be"):
+        BenchConfig(classifier="gradient")
+    assert BenchConfig(classifier="joint", executor="ray").to_json()["executor"] == "ray"
 
 
 def test_defaults_come_from_the_commands_they_belong_to(monkeypatch):

@@ -98,6 +98,36 @@ def test_the_cli_help_explains_the_command(capsys):
         main(["gt", "--help"])
     help_text = capsys.readouterr().out
     assert "suitable at >= 50%" in help_text and "--store" in help_text
+    assert "--executor {local,ray}" in help_text and "--ray-address" in help_text
+
+
+@pytest.mark.distributed
+def test_the_cli_runs_on_a_local_ray_and_writes_the_serial_table(first_run, tmp_path, capsys):
+    """``gt --executor ray`` starts a local Ray (this machine's CPUs), runs the rollouts on two
+    actors and gives the table the serial run gave; Ray is shut down again afterwards."""
+    ray = pytest.importorskip("ray", reason="Ray is not installed "
+                              "(pip install toolanalogy[distributed])")
+    from toolanalogy_reasoner.cli import main
+
+    code = main(["gt", "--task", "pull", "--seeds", str(SEEDS), "--objects", *OBJECTS,
+                 "--store", str(tmp_path / "ray.sqlite"), "--out", str(tmp_path),
+                 "--executor", "ray", "--workers", "2", "--no-progress"])
+    out = capsys.readouterr().out
+    assert code == 0
+    assert f"{len(OBJECTS) * SEEDS} rollouts run" in out
+    assert json.loads((tmp_path / "gt_pull.json").read_text()) == first_run.to_json_dict()
+    assert not ray.is_initialized()
+
+
+def test_a_ray_address_without_the_ray_executor_is_refused(tmp_path, capsys):
+    from toolanalogy_reasoner.cli import main
+
+    code = main(["gt", "--task", "pull", "--seeds", "1", "--objects", OBJECTS[0],
+                 "--store", str(tmp_path / "s.sqlite"), "--out", str(tmp_path),
+                 "--ray-address", "auto", "--no-progress"])
+    assert code != 0
+    assert "add --executor ray" in capsys.readouterr().err
+    assert not (tmp_path / "s.sqlite").exists()  # refused before any rollout
 
 
 def test_rates_labels_and_metrics_come_from_the_rollouts(tmp_path):

@@ -46,6 +46,7 @@ from toolanalogy_reasoner.sweeps import (
     ResultStore,
     SerialExecutor,
     default_code_version,
+    executor_for,
     grid,
     result_key,
     run_sweep,
@@ -604,6 +605,16 @@ def test_two_sweeps_writing_one_store_at_once_do_not_corrupt_it(tmp_path, refere
 
 
 # -- Ray -----------------------------------------------------------------------------------------
+def test_executor_for_names_what_is_wrong_with_an_executor_choice():
+    with pytest.raises(SweepError, match="unknown executor 'dask'"):
+        executor_for(None, executor="dask")
+    with pytest.raises(SweepError, match="needs the Ray executor"):
+        executor_for(2, ray_address="auto")
+    with pytest.raises(SweepError, match="Ray cannot"):
+        executor_for(0, executor="ray")
+    assert isinstance(executor_for(0), SerialExecutor)
+
+
 def test_ray_executor_without_ray_names_the_install_command(monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)  # makes `import ray` fail
     with pytest.raises(MissingDependencyError, match=r"pip install toolanalogy\[distributed\]"):

@@ -120,7 +120,7 @@ def _cmd_gt(args: argparse.Namespace) -> int:
 
     out = pathlib.Path(args.out) if args.out else pathlib.Path(".")
     store = args.store or DEFAULT_STORE
-    executor = executor_for(args.workers)
+    executor = executor_for(args.workers, executor=args.executor, ray_address=args.ray_address)
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     with executor:
         gt = ground_truth(args.task, seeds=seeds, objects=args.objects or None, store=store,
@@ -136,13 +136,16 @@ def _cmd_gt(args: argparse.Namespace) -> int:
 
 def _cmd_train(args: argparse.Namespace) -> int:
     from toolanalogy_reasoner.pipeline import model_summary, train
+    from toolanalogy_reasoner.sweeps import executor_for
 
     out = pathlib.Path(args.out)
-    result = train(args.task, suggester=args.suggester, seeds=args.seeds, out=out,
-                   store=args.store, workers=args.workers, n_values=args.values,
-                   refine_steps=args.refine, joint_cap=args.joint_cap, seed=args.seed,
-                   progress=not args.no_progress,
-                   log=None if args.json else (lambda line: print(line, flush=True)))
+    with executor_for(args.workers, executor=args.executor,
+                      ray_address=args.ray_address) as executor:
+        result = train(args.task, suggester=args.suggester, seeds=args.seeds, out=out,
+                       store=args.store, executor=executor, n_values=args.values,
+                       refine_steps=args.refine, joint_cap=args.joint_cap, seed=args.seed,
+                       progress=not args.no_progress,
+                       log=None if args.json else (lambda line: print(line, flush=True)))
     if args.json:
         json.dump(result.model.to_json(), sys.stdout, indent=2)
         print()
@@ -194,7 +197,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if args.generated is not None:
         given.update(_parse_generated(args.generated))
     given.update(tasks=tuple(t.strip() for t in args.tasks.split(",") if t.strip()),
-                 workers=args.workers, store=args.store)
+                 workers=args.workers, store=args.store, executor=args.executor,
+                 ray_address=args.ray_address)
     if args.methods:
         given["methods"] = tuple(m.strip() for m in args.methods.split(",") if m.strip())
     config = quick_config(**given) if args.quick else BenchConfig(**given)
@@ -239,7 +243,16 @@ def _parse_generated(text: str) -> dict[str, object]:
 def _add_sweep_options(p: argparse.ArgumentParser) -> None:
     """The options every simulating command shares: workers, the result store, progress."""
     p.add_argument("--workers", type=int, default=None, metavar="N",
-                   help="worker processes (default: all CPUs; 0 runs in this process)")
+                   help="worker processes (default: all CPUs; 0 runs in this process); with "
+                   "--executor ray, Ray actors (default: one per cluster CPU)")
+    p.add_argument("--executor", choices=("local", "ray"), default="local",
+                   help="where rollouts run: local processes (default) or a Ray cluster "
+                   "(needs pip install toolanalogy[distributed]; the store stays on this "
+                   "machine, the workers need only the package and the robots)")
+    p.add_argument("--ray-address", default=None, metavar="ADDR",
+                   help="with --executor ray: the cluster to join ('auto' for the one `ray "
+                   "start` runs here, ray://HOST:10001 for a remote head; default: start a "
+                   "local Ray)")
     p.add_argument("--store", default=None, metavar="PATH",
                    help="result store (default ~/.cache/toolanalogy/sweeps.sqlite, shared by "
                    "`gt`, `train` and `bench`, so each reuses the others' rollouts)")

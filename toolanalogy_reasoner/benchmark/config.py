@@ -68,6 +68,10 @@ class BenchConfig:
         methods: Methods to run (``"ours"`` and baseline names); others get no row.
         workers: Worker processes for rollouts and for Ours' observations (None: all CPUs;
             0: everything in this process).
+        executor: ``"local"`` (processes here) or ``"ray"`` (Ray actors; see
+            :func:`~toolanalogy_reasoner.sweeps.executor_for`).
+        ray_address: With ``"ray"``: the cluster to join (``"auto"``, ``"ray://host:10001"``);
+            None starts a local Ray.
         store: Result store path (None: the default ``~/.cache/toolanalogy/sweeps.sqlite``).
         suggester: Feature suggester of the training (``"offline"`` or ``"vlm"``).
         classifier: Chamfer optimiser of Ours, ``"fast"``, ``"sequential"`` or ``"joint"``
@@ -93,6 +97,8 @@ class BenchConfig:
     generated_observed: int = 200
     methods: tuple[str, ...] = METHOD_NAMES
     workers: int | None = None
+    executor: str = "local"
+    ray_address: str | None = None
     store: str | None = None
     suggester: str = dataclasses.field(
         default_factory=lambda: str(_train_default("suggester")))
@@ -129,6 +135,10 @@ class BenchConfig:
                                          or self.workers < 0):
             raise BenchError(f"workers must be an integer >= 0 (0 runs everything in this "
                              f"process), got {self.workers!r}")
+        if self.executor not in ("local", "ray"):
+            raise BenchError(f"executor must be 'local' or 'ray', got {self.executor!r}")
+        if self.ray_address is not None and self.executor != "ray":
+            raise BenchError(f"a Ray address ({self.ray_address!r}) needs executor='ray'")
         if self.classifier not in ("fast", "sequential", "joint"):
             raise BenchError(f"classifier must be 'fast', 'sequential' or 'joint', got "
                              f"{self.classifier!r}")

@@ -73,7 +73,8 @@ def run_benchmark(config: BenchConfig, out: str | os.PathLike[str], *, progress:
                                "machine": {"cpus": os.cpu_count(),
                                            "platform": platform.platform(),
                                            "python": platform.python_version()}}
-    with executor_for(config.workers) as executor:
+    with executor_for(config.workers, executor=config.executor,
+                      ray_address=config.ray_address) as executor:
         for task in config.tasks:
             results[task], details["tasks"][task] = _run_task(task, config, out, store,
                                                               executor, progress, say)

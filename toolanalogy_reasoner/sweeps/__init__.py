@@ -18,6 +18,7 @@ Rerunning the same call after a crash, or with more seeds, runs only what is mis
 
 from toolanalogy_reasoner.sweeps.code_version import default_code_version, task_code_version
 from toolanalogy_reasoner.sweeps.executors import (
+    EXECUTORS,
     Executor,
     JobOutcome,
     JobSpec,
@@ -45,6 +46,7 @@ from toolanalogy_reasoner.sweeps.store import (
 )
 
 __all__ = [
+    "EXECUTORS",
     "ROLLOUT_SCHEMA_VERSION",
     "Executor",
     "Job",

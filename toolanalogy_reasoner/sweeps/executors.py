@@ -44,6 +44,7 @@ from toolanalogy_reasoner.errors import ExecutorError, MissingDependencyError, S
 from toolanalogy_reasoner.jsonable import jsonable
 
 __all__ = [
+    "EXECUTORS",
     "Executor",
     "JobOutcome",
     "JobSpec",
@@ -558,18 +559,39 @@ class RayExecutor(Executor):
         self._owns_ray = False
 
 
-def executor_for(workers: int | None) -> Executor:
-    """The executor a ``workers`` count asks for, as every command's ``--workers`` reads it.
+EXECUTORS = ("local", "ray")
+
+
+def executor_for(workers: int | None, *, executor: str = "local",
+                 ray_address: str | None = None) -> Executor:
+    """The executor a command's ``--workers``, ``--executor`` and ``--ray-address`` ask for.
 
     Args:
-        workers: None: a process pool over all CPUs; 0: this process (:class:`SerialExecutor`);
-            N >= 1: a pool of N worker processes.
+        workers: Local: None a process pool over all CPUs, 0 this process
+            (:class:`SerialExecutor`), N >= 1 a pool of N worker processes. Ray: None one actor
+            per cluster CPU, N >= 1 N actors.
+        executor: ``"local"`` (processes on this machine) or ``"ray"`` (:class:`RayExecutor`).
+        ray_address: With ``"ray"``: the cluster to join (``"auto"``: the one ``ray start``
+            runs on this machine; ``"ray://host:10001"``: a remote head); None starts a local
+            Ray over this machine's CPUs.
 
     Raises:
-        SweepError: ``workers`` is not an int >= 0.
+        SweepError: ``workers`` is not an int >= 0 (>= 1 for Ray), an unknown ``executor``,
+            or ``ray_address`` without ``executor="ray"``.
+        MissingDependencyError: ``"ray"`` without Ray installed.
     """
     if workers is not None and (
         isinstance(workers, bool) or not isinstance(workers, int) or workers < 0
     ):
         raise SweepError(f"workers must be an int >= 0 (0 runs in this process), got {workers!r}")
+    if executor not in EXECUTORS:
+        raise SweepError(f"unknown executor {executor!r}; use one of {', '.join(EXECUTORS)}")
+    if executor == "ray":
+        if workers == 0:
+            raise SweepError("workers 0 runs in this process, which Ray cannot; give the number "
+                             "of Ray actors (>= 1) or leave it out for one per cluster CPU")
+        return RayExecutor(n_workers=workers, address=ray_address)
+    if ray_address is not None:
+        raise SweepError(f"a Ray address ({ray_address!r}) needs the Ray executor; add "
+                         "--executor ray")
     return SerialExecutor() if workers == 0 else LocalProcessExecutor(n_workers=workers)
