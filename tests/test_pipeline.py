@@ -47,6 +47,7 @@ from toolanalogy_reasoner.discovery import (
 from toolanalogy_reasoner.editing import features_for
 from toolanalogy_reasoner.errors import ReasonerError
 from toolanalogy_reasoner.geometry import EmptyCloudError
+from toolanalogy_reasoner.perception import IDEAL, SimulatedScene
 from toolanalogy_reasoner.suggest import EditRequest, OfflineSuggester, Suggestion
 
 STORE = pathlib.Path(os.environ.get("TOOLANALOGY_TEST_STORE", "~/.cache/toolanalogy/"
@@ -324,7 +325,8 @@ def test_held_out_edited_tools_are_recovered_and_judged_like_the_simulator(pull_
     selector = pipeline.Selector(model, task="pull", vlm=None)
     agree, steps, bad_bounds = 0, [], []
     for i, tool in enumerate(tools):
-        report = selector.assess(tool, seed=i)
+        with SimulatedScene(tool, "pull", sensing=IDEAL) as scene:  # the figures below
+            report = selector.assess(scene, seed=i)
         works = rates[tool.content_hash] >= 0.5
         agree += report.suitable == works
         assert report.deciding_feature in report.explanation

@@ -6,23 +6,32 @@ gripper and contact physics of the Panda tasks with the object laid out for a li
 read-outs of the scene the estimate needs (robot dofs, hand geoms, the object's pose in the
 hand and the velocity of a point on it). It is not registered with Gymnasium: it has no
 success test and no reward.
+
+:class:`HandLift` is the lift a weighing from measured signals drives: it grasps at a world
+point with the fingers closing along a given direction (both planned from a depth view),
+lifts, holds, and records what the robot's own sensors read (joint angles, velocities and
+torques, the finger gap). It reads nothing of the object: no keypoint, mesh, pose or contact.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any, ClassVar
 
 import mujoco
 import numpy as np
 
 from toolanalogy_envs.panda import PandaToolEnv
-from toolanalogy_envs.skills.pull import PullSkill
+from toolanalogy_envs.skills.base import PandaSkill, top_down_rotation
+from toolanalogy_envs.skills.pull import PullSkill, PullSkillConfig
 
-__all__ = ["WEIGH_JITTER", "WEIGH_SPOT", "WeighingEnv"]
+__all__ = ["WEIGH_JITTER", "WEIGH_SPOT", "HandLift", "LiftSignals", "WeighingEnv"]
 
 WEIGH_SPOT = (0.45, -0.25)  # [m] nominal world (x, y) of the object's grasp keypoint
 WEIGH_JITTER = 0.02  # [m] half-range of the seeded offset of that spot
 _HAND_BODIES = ("hand", "left_finger", "right_finger")
+_GRASP_TOLERANCE = 0.002  # [m] how close the TCP gets to the grasp before the fingers close
+_LIFT_TOLERANCE = 0.005  # [m] and to the top of the lift (the pull skill's figures)
 
 
 class WeighingEnv(PandaToolEnv):
@@ -39,7 +48,8 @@ class WeighingEnv(PandaToolEnv):
         :data:`WEIGH_SPOT`, 0.45 m in front of the robot and 0.25 m to its right, moved by up
         to :data:`WEIGH_JITTER` (2 cm) along x and y, turned about z so that the object's body
         (the centroid of its mesh, seen from the anchor point) points along +x, away from the
-        robot.
+        robot. With ``rest_pose`` it lies flat with its frame at that pose instead (no draw):
+        a candidate weighed where a Panda task put it, or wherever its caller lays it out.
 
     Success:
         None (``is_success`` is always False).
@@ -51,6 +61,8 @@ class WeighingEnv(PandaToolEnv):
             points away from the robot as seen from it); the ``grasp`` keypoint still goes to
             the spot, so a weighing at another grasp lays the object out the same way, shifted
             along itself.
+        rest_pose: ``(x, y, yaw)``: where the tool frame's origin lies [m] and its turn about
+            z [rad]; overrides the keypoint layout.
         **kwargs: Other :class:`~toolanalogy_envs.base.ToolEnv` arguments.
     """
 
@@ -58,8 +70,10 @@ class WeighingEnv(PandaToolEnv):
     source_tool: ClassVar[str] = "hockey_stick"
 
     def __init__(self, tool: Any = None, tool_mass: float | None = None,
-                 anchor: np.ndarray | None = None, **kwargs: Any) -> None:
+                 anchor: np.ndarray | None = None,
+                 rest_pose: tuple[float, float, float] | None = None, **kwargs: Any) -> None:
         self.anchor = None if anchor is None else np.asarray(anchor, dtype=float).reshape(3)
+        self.rest_pose = None if rest_pose is None else tuple(float(v) for v in rest_pose)
         super().__init__(tool=tool, tool_mass=tool_mass, **kwargs)
 
     # ------------------------------------------------------------------ read-outs
@@ -115,6 +129,10 @@ class WeighingEnv(PandaToolEnv):
         return None
 
     def _reset_task(self) -> None:
+        if self.rest_pose is not None:
+            x, y, yaw = self.rest_pose
+            self.place_tool(np.array([x, y]), yaw, 0.0)
+            return
         tool = self.tool
         grasp = np.asarray(tool.keypoints["grasp"], dtype=float)
         anchor = grasp if self.anchor is None else self.anchor
@@ -133,3 +151,91 @@ class WeighingEnv(PandaToolEnv):
 
     def _reward_terms(self, evaluation: dict[str, Any]) -> dict[str, float]:
         return {}
+
+
+@dataclasses.dataclass(frozen=True)
+class LiftSignals:
+    """What the robot's sensors read during a hold, one row per physics step (n steps).
+
+    Attributes:
+        q: Joint angles (n, 9): arm (7) [rad] and fingers (2) [m].
+        qd: Joint velocities (n, 9) [rad/s, m/s].
+        tau: Arm joint torques (n, 7) [N m], exact (a sensor model adds the noise).
+        grip: Finger gap (n,) [m].
+        grip_closed: Finger gap [m] right after the gripper closed, before the lift.
+        dt: Physics step [s].
+    """
+
+    q: np.ndarray
+    qd: np.ndarray
+    tau: np.ndarray
+    grip: np.ndarray
+    grip_closed: float
+    dt: float
+
+
+class HandLift(PandaSkill):
+    """Grasp top-down at a world point, lift, hold: the lift of a weighing planned from a view.
+
+    The fingers come down over ``point`` from ``top + approach_height``, closing along
+    ``closing`` (horizontal), to the point's height (at least ``min_tcp_height``); they close,
+    the hand rises by ``lift_height``, and the arm holds still. Speeds, heights and the closing
+    time are the pull skill's (:class:`~toolanalogy_envs.skills.pull.PullSkillConfig`).
+
+    Args:
+        env: The weighing scene.
+        config: The pull skill's parameters.
+    """
+
+    def __init__(self, env: WeighingEnv, config: PullSkillConfig | None = None) -> None:
+        super().__init__(env)
+        self.config = config or PullSkillConfig()
+        self.grip_closed = float("nan")
+
+    def grasp_and_lift(self, point: np.ndarray, closing: np.ndarray, top: float) -> bool:
+        """Approach, descend, close, lift. False if the simulation became unstable."""
+        env, cfg = self.env, self.config
+        point = np.asarray(point, dtype=float)
+        _, cur_rot = env.tcp_pose()
+        rot_a, rot_b = top_down_rotation(closing), top_down_rotation(-np.asarray(closing))
+        rot = rot_a if np.trace(cur_rot.T @ rot_a) >= np.trace(cur_rot.T @ rot_b) else rot_b
+        above = np.array([point[0], point[1], top + cfg.approach_height])
+        at = np.array([point[0], point[1], max(float(point[2]), cfg.min_tcp_height)])
+        ok = (self._line(above, rot, cfg.speed)
+              and self._line(at, rot, cfg.slow_speed, tolerance=_GRASP_TOLERANCE)
+              and self.gripper(0.0, cfg.close_time))
+        self.grip_closed = env.grip_width()
+        return ok and self._line(at + [0.0, 0.0, cfg.lift_height], rot, cfg.speed,
+                                 tolerance=_LIFT_TOLERANCE)
+
+    def hold(self, seconds: float) -> LiftSignals | None:
+        """Hold still for ``seconds`` [s] and record every physics step; None if unstable."""
+        env, m, d = self.env, self.env.model, self.env.data
+        n = max(1, int(round(seconds / m.opt.timestep)))
+        dofs, arm = env.robot_dofs, env.arm_dofs
+        q, qd, tau, grip = [], [], [], []
+        for _ in range(n):
+            if not env.physics_step(1):
+                return None
+            q.append(env.ik_qpos())
+            qd.append(d.qvel[dofs].copy())
+            tau.append(d.qfrc_actuator[arm].copy())
+            grip.append(env.grip_width())
+        return LiftSignals(np.asarray(q), np.asarray(qd), np.asarray(tau), np.asarray(grip),
+                           self.grip_closed, float(m.opt.timestep))
+
+    def _line(self, position: np.ndarray, rotation: np.ndarray, speed: float,
+              tolerance: float | None = None) -> bool:
+        """A straight TCP move at ``speed`` [m/s]; with a ``tolerance`` [m], then wait (at most
+        0.6 s) until the TCP (forward kinematics of the joint angles) is that close."""
+        start, _ = self.env.tcp_pose()
+        dist = float(np.linalg.norm(np.asarray(position) - start))
+        if not self.move_tcp(position, rotation, max(dist / speed, 0.1),
+                             waypoints=max(2, int(np.ceil(dist / 0.02))), settle=0.1):
+            return False
+        for _ in range(30 if tolerance is not None else 0):
+            if np.linalg.norm(self.env.tcp_pose()[0] - position) <= tolerance:
+                break
+            if not self.wait(0.02):
+                return False
+        return True

@@ -162,7 +162,9 @@ def _cmd_select(args: argparse.Namespace) -> int:
     selection = select(args.model, task=args.task, objects=args.objects or None,
                        seed=args.seed, method=args.method or DEFAULT_METHOD,
                        complete=args.complete,
-                       vlm=None if args.no_vlm else "auto", log=log)
+                       vlm=None if args.no_vlm else "auto", ideal_sensing=args.ideal_sensing,
+                       mass=args.mass, scale=args.scale, up=args.up, weigh=args.weigh,
+                       log=log)
     if args.execute:
         selection = execute(selection, log=None if args.json else print)
     if args.json:
@@ -194,7 +196,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if args.generated is not None:
         given.update(_parse_generated(args.generated))
     given.update(tasks=tuple(t.strip() for t in args.tasks.split(",") if t.strip()),
-                 workers=args.workers, store=args.store)
+                 workers=args.workers, store=args.store, ideal_sensing=args.ideal_sensing)
     if args.methods:
         given["methods"] = tuple(m.strip() for m in args.methods.split(",") if m.strip())
     config = quick_config(**given) if args.quick else BenchConfig(**given)
@@ -362,21 +364,40 @@ def _add_select(sub: argparse._SubParsersAction) -> None:
     p = _subcommand(
         sub, "select", _cmd_select,
         help="classify a task's candidate objects with a causal model and rank them",
-        description="Observe every library candidate of the task (one depth view; a mass "
-        "from the joint torques of a lift), fit the source tool's causal sliders to its "
-        "point cloud, check each causal value against its working range, and print the "
-        "ranked candidates with one line of explanation each. Objects that look hollow get "
-        "the VLM boundary classifier as a second opinion when an endpoint is configured. "
-        "--execute runs the best candidate with its transferred keypoints and moves on to "
-        "the next suitable one on failure.",
+        description="Observe every candidate (the task's library objects, or --objects: "
+        "library names, tool files, mesh files) with one depth view and weigh it from the "
+        "joint torques of a lift, fit the source tool's causal sliders to its point cloud, "
+        "check each causal value against its working range, and print the ranked candidates "
+        "with one line of explanation each. Sensing is realistic (a structured-light depth "
+        "model, segmentation from depth alone, torque sensor noise; docs/sensing.md) unless "
+        "--ideal-sensing. Objects that look hollow get the VLM boundary classifier as a "
+        "second opinion when an endpoint is configured. --execute runs the best candidate "
+        "with its transferred keypoints and moves on to the next suitable one on failure.",
     )
     p.add_argument("--task", required=True, help=_TASK_HELP)
     p.add_argument("--model", required=True, metavar="MODEL_JSON",
                    help="causal model file written by `toolanalogy train`")
     p.add_argument("--seed", type=int, default=0,
                    help="scene seed for observing (and executing) the objects (default 0)")
-    p.add_argument("--objects", nargs="+", default=None, metavar="NAME",
-                   help="only these candidates (default: the task's library objects)")
+    p.add_argument("--objects", nargs="+", default=None, metavar="NAME_OR_FILE",
+                   help="only these candidates (default: the task's library objects): library "
+                   "names (`toolanalogy tools`), tool files (.json, docs/tools.md) or mesh "
+                   "files (.obj .stl .ply .glb .gltf .off, with an optional sidecar "
+                   "<stem>.json); a file's stated mass is used as stated, any other candidate "
+                   "is weighed; keypoints are never needed")
+    p.add_argument("--mass", type=float, default=None, metavar="KG",
+                   help="the real mass of the mesh files that state none, so the simulator "
+                   "can simulate them; the robot still weighs them")
+    p.add_argument("--scale", type=float, default=1.0,
+                   help="factor to metres of mesh files without a sidecar scale (0.001 for "
+                   "millimetres; default 1)")
+    p.add_argument("--up", default="z", choices=["z", "y"],
+                   help="up axis of mesh files without a sidecar up (default z)")
+    p.add_argument("--weigh", action="store_true",
+                   help="weigh tool files and sidecar meshes too instead of using their mass")
+    p.add_argument("--ideal-sensing", action="store_true",
+                   help="exact depth, the simulator's object mask and the privileged weighing "
+                   "(the behaviour before realistic sensing, to reproduce old figures)")
     p.add_argument("--method", default=None, choices=["sequential", "fast"],
                    help="classifier optimiser (default sequential, the paper's search; fast is "
                    "a precomputed lattice and a short refinement: about half the time, a little "
@@ -437,6 +458,9 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
                    "gt_object (default all)")
     p.add_argument("--report-only", action="store_true",
                    help="only rebuild DIR/results.md and the plots from DIR's JSON files")
+    p.add_argument("--ideal-sensing", action="store_true",
+                   help="Ours with exact depth, the simulator's object mask and the privileged "
+                   "weighing (default realistic sensing, docs/sensing.md)")
     _add_sweep_options(p)
 
 

@@ -286,7 +286,7 @@ def run_ablation(task: str, trained: TrainResult, config: BenchConfig, out: path
     reports = assess_all(out / "models" / f"{task}.json", task, jobs,
                          method=config.classifier, vlm=config.vlm_second_opinion,
                          executor=executor, desc=f"ablation {task}",
-                         progress=progress) if jobs else []
+                         progress=progress, ideal_sensing=config.ideal_sensing) if jobs else []
     seconds["classify"] = time.perf_counter() - t0
     objects = _objects(sliders, outcomes, measured, {r.index: r for r in reports})
     return {"n_objects": len(tools), "n_refused_draws": refused, "draws_from_cache": from_cache,

@@ -75,6 +75,9 @@ class BenchConfig:
         vlm_second_opinion: Let Ours ask the VLM boundary classifier about hollow-looking
             objects when an endpoint is configured.
         ablation_seed: Seed of the generated objects' slider draws.
+        ideal_sensing: Ours sees exact depth, the simulator's object mask and weighs with the
+            privileged weighing (the behaviour before realistic sensing); default realistic
+            sensing (:mod:`~toolanalogy_reasoner.perception.sensors`).
         quick: This is a ``--quick`` run (recorded in the outputs).
     """
 
@@ -99,6 +102,7 @@ class BenchConfig:
     classifier: str = dataclasses.field(default_factory=default_classifier)
     vlm_second_opinion: bool = True
     ablation_seed: int = 0
+    ideal_sensing: bool = False
     quick: bool = False
 
     def __post_init__(self) -> None:

@@ -5,7 +5,9 @@
 uses) and ranks them with the shared rule of :func:`~toolanalogy_reasoner.ranking.rank_candidates`.
 All (seed, candidate) pairs of a task go to the sweep executor at once (:func:`assess_all`), one
 job per observation, so Ours and the rollouts share one process pool; the generated objects of
-the ablation go through the same function.
+the ablation go through the same function. Each job builds the candidate's scene handle
+(:func:`~toolanalogy_reasoner.candidates.candidate_scene`) and hands the Selector only that;
+sensing is realistic unless ``ideal_sensing``.
 """
 
 from __future__ import annotations
@@ -25,6 +27,8 @@ from toolanalogy_envs import make_tool
 from toolanalogy_envs.errors import ToolAnalogyError
 from toolanalogy_envs.tool import Tool
 from toolanalogy_reasoner.baselines.base import Baseline, Ranking, SeedRankings
+from toolanalogy_reasoner.candidates import candidate_scene
+from toolanalogy_reasoner.perception import IDEAL, REALISTIC
 from toolanalogy_reasoner.pipeline import CandidateReport, Selector
 from toolanalogy_reasoner.ranking import rank_candidates
 from toolanalogy_reasoner.sweeps import (
@@ -103,10 +107,13 @@ class AssessJob:
         model_path: The trained model file.
         method: The Chamfer optimiser.
         vlm: Let the Selector ask a configured VLM for a second opinion.
+        ideal_sensing: The simulator's exact signals instead of the sensor models.
     """
 
-    def __init__(self, model_path: str, method: str, vlm: bool) -> None:
+    def __init__(self, model_path: str, method: str, vlm: bool,
+                 ideal_sensing: bool = False) -> None:
         self.model_path, self.method, self.vlm = model_path, method, vlm
+        self.ideal_sensing = bool(ideal_sensing)
 
     def __call__(self, task: str, obj: str | Tool, *, seed: int,
                  mass: float | None = None) -> dict[str, Any]:
@@ -116,7 +123,9 @@ class AssessJob:
                                        vlm="auto" if self.vlm else None)
         started = time.perf_counter()
         try:
-            report = _SELECTORS[key].assess(obj, seed=seed)
+            with candidate_scene(obj, task, sensing=IDEAL if self.ideal_sensing
+                                 else REALISTIC) as scene:
+                report = _SELECTORS[key].assess(scene, seed=seed)
         except Exception as exc:  # noqa: BLE001 - reported, never turned into a verdict
             fields = {"error": f"{type(exc).__name__}: {exc}",
                       "traceback": traceback.format_exc(),
@@ -139,10 +148,11 @@ def _assessment(index: int, outcome: JobOutcome) -> Assessment:
 
 def assess_all(model_path: pathlib.Path | str, task: str,
                jobs: Sequence[tuple[int, str | Tool, int]], *, method: str, vlm: bool,
-               executor: Executor, desc: str, progress: bool) -> list[Assessment]:
+               executor: Executor, desc: str, progress: bool,
+               ideal_sensing: bool = False) -> list[Assessment]:
     """Observe, weigh and classify ``(index, object, seed)`` jobs on the executor (one job in
-    this process); the assessments by index."""
-    job = AssessJob(str(model_path), method, vlm)
+    this process); the assessments by index. Sensing is realistic unless ``ideal_sensing``."""
+    job = AssessJob(str(model_path), method, vlm, ideal_sensing)
     context = WorkerContext(job, {str(i): obj for i, obj, _seed in jobs})
     specs = [JobSpec(key=str(i), task=task, tool_hash=str(i), mass=None, seed=int(seed))
              for i, _obj, seed in jobs]
@@ -183,15 +193,19 @@ class OursMethod(Baseline):
         vlm: Ask the VLM second opinion on hollow-looking objects when an endpoint is set.
         executor: Where the observations run (the benchmark's sweep executor).
         setup_seconds: Training time [s], recorded beside the rankings.
+        ideal_sensing: The simulator's exact signals instead of the sensor models (default
+            realistic sensing, :mod:`~toolanalogy_reasoner.perception.sensors`).
     """
 
     method = "ours"
     title = "Ours"
 
     def __init__(self, model_path: pathlib.Path | str, *, label: str, method: str, vlm: bool,
-                 executor: Executor, setup_seconds: float | None = None) -> None:
+                 executor: Executor, setup_seconds: float | None = None,
+                 ideal_sensing: bool = False) -> None:
         self.model_path, self.label, self.optimiser = pathlib.Path(model_path), label, method
         self.vlm, self.executor, self.setup_seconds = vlm, executor, setup_seconds
+        self.ideal_sensing = bool(ideal_sensing)
 
     def _rank(self, task: str, candidates: list[Any], source: Any, *, seed: int) -> Ranking:
         return self.rank_seeds(task, candidates, source, seeds=[seed]).rankings[-1]
@@ -205,7 +219,8 @@ class OursMethod(Baseline):
                                                                                   objects))]
         t0 = time.perf_counter()
         results = assess_all(self.model_path, task, jobs, method=self.optimiser, vlm=self.vlm,
-                             executor=self.executor, desc=f"ours {task}", progress=progress)
+                             executor=self.executor, desc=f"ours {task}", progress=progress,
+                             ideal_sensing=self.ideal_sensing)
         elapsed = time.perf_counter() - t0
         errors = [r for r in results if r.error is not None]
         if errors:
@@ -219,7 +234,8 @@ class OursMethod(Baseline):
 
     def _rankings(self, seeds: Sequence[int], n: int, results: Sequence[Assessment],
                   elapsed: float) -> SeedRankings:
-        label = self.label + _vlm_note(results)
+        label = (self.label + _vlm_note(results)
+                 + f"; {'ideal' if self.ideal_sensing else 'realistic'} sensing")
         rankings, orders, reports, per_object = [], [], [], []
         for i in range(len(seeds)):
             mine = results[i * n:(i + 1) * n]

@@ -29,11 +29,34 @@ from toolanalogy_reasoner.perception.observe import (
     CameraPose,
     Observation,
     PerceptionError,
+    observe,
     observe_object,
+)
+from toolanalogy_reasoner.perception.scene import (
+    CandidateScene,
+    LiftPlan,
+    LiftRecord,
+    SimulatedScene,
+)
+from toolanalogy_reasoner.perception.sensors import (
+    IDEAL,
+    REALISTIC,
+    DepthNoise,
+    Sensing,
+    TorqueNoise,
 )
 
 __all__ = [
+    "IDEAL",
+    "REALISTIC",
     "CameraPose",
+    "CandidateScene",
+    "DepthNoise",
+    "LiftPlan",
+    "LiftRecord",
+    "Sensing",
+    "SimulatedScene",
+    "TorqueNoise",
     "MassEstimate",
     "Observation",
     "PerceptionError",
@@ -41,5 +64,6 @@ __all__ = [
     "WeighingEnv",
     "complete_symmetric",
     "estimate_mass",
+    "observe",
     "observe_object",
 ]

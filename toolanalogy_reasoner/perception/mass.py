@@ -458,45 +458,95 @@ def weighing_grasp(tool: Tool | str, *, seed: int,
     return None if point is None else rot.T @ (point - pos)
 
 
+@dataclasses.dataclass(frozen=True)
+class ViewGrasp:
+    """A grasp read off seen points: where the fingers close and how.
+
+    Attributes:
+        point: The grasp (3,) [m], world frame: across the handle at the middle of the seen
+            cross-section, at half its top height above the support.
+        closing: Horizontal unit direction (3,) across the local handle axis.
+        top: Height [m] of the highest seen point in the cross-section.
+    """
+
+    point: np.ndarray
+    closing: np.ndarray
+    top: float
+
+
 def _grasp_from_points(points: np.ndarray, support: float,
                        camera: np.ndarray | None = None) -> np.ndarray | None:
     """The weighing grasp (3,) [m], world frame, from seen points (n, 3) (see
-    :func:`weighing_grasp`); None when no seen point is graspable.
+    :func:`weighing_grasp`); None when no seen point is graspable."""
+    grasp = view_grasp(points, support, camera)
+    return None if grasp is None else grasp.point
+
+
+def view_grasp(points: np.ndarray, support: float, camera: np.ndarray | None = None,
+               near: np.ndarray | None = None, max_radius: float | None = None
+               ) -> ViewGrasp | None:
+    """The graspable cross-section of seen points (n, 3) [m] nearest a point (module docstring).
 
     Each point stands for the surface patch its pixel covers, which grows with the square of
     its distance from the camera (3,) [m]; the centroid weighs the points by it, so the near
-    part of a long object does not pull it closer (unweighted without a camera)."""
+    part of a long object does not pull it closer (unweighted without a camera).
+
+    Args:
+        points: Seen points (n, 3) [m], world frame.
+        support: Height [m] of the surface they rest on.
+        camera: The camera's position (3,) [m], or None.
+        near: Horizontal position (2,) [m] to search from (default that weighted centroid).
+        max_radius: Only seen points at most this far [m] from the robot's vertical axis (the
+            world's z axis) are tried: the arm's reach. None: no limit.
+
+    Returns:
+        The :class:`ViewGrasp`, or None when no seen point is graspable.
+    """
     if len(points) < _MIN_NEIGHBOURS:
         return None
     xy = points[:, :2]
-    weight = (np.ones(len(points)) if camera is None
-              else np.sum((points - np.asarray(camera)) ** 2, axis=1))
-    centre = weight @ xy / weight.sum()
+    if near is None:
+        weight = (np.ones(len(points)) if camera is None
+                  else np.sum((points - np.asarray(camera)) ** 2, axis=1))
+        centre = weight @ xy / weight.sum()
+    else:
+        centre = np.asarray(near, dtype=float)[:2]
     tree = cKDTree(xy)
     step = max(1, len(points) // _MAX_CANDIDATES)
     candidates = np.arange(0, len(points), step)
+    if max_radius is not None:
+        candidates = candidates[np.linalg.norm(xy[candidates], axis=1) <= max_radius]
     order = candidates[np.argsort(np.linalg.norm(xy[candidates] - centre, axis=1),
                                   kind="stable")]
     for i in order:
-        near = np.asarray(tree.query_ball_point(xy[i], _AXIS_RADIUS), dtype=int)
-        if len(near) < _MIN_NEIGHBOURS:
-            continue
-        local = xy[near] - xy[near].mean(axis=0)
-        vals, vecs = np.linalg.eigh(local.T @ local)
-        if vals[1] < _MIN_ELONGATION * max(vals[0], 1e-12):
-            continue  # no clear handle direction here (a plate, a corner)
-        along, across = vecs[:, 1], vecs[:, 0]
-        rel = xy[near] - xy[i]
-        slab = near[np.abs(rel @ along) <= _FINGER_HALF_WIDTH]
-        p = (xy[slab] - xy[i]) @ across
-        if len(slab) < _MIN_SLICE_POINTS or np.ptp(p) > _MAX_GRASP_SPAN:
-            continue
-        top = float(points[slab, 2].max())
-        if top - support < _MIN_GRASP_HEIGHT:
-            continue
-        g = xy[i] + 0.5 * (p.min() + p.max()) * across
-        return np.array([g[0], g[1], support + 0.5 * (top - support)])
+        section = _section(points, xy, tree, int(i), support)
+        if section is not None:
+            return section
     return None
+
+
+def _section(points: np.ndarray, xy: np.ndarray, tree: cKDTree, i: int,
+             support: float) -> ViewGrasp | None:
+    """The cross-section between the fingers at seen point ``i``, if the fingers fit it."""
+    near = np.asarray(tree.query_ball_point(xy[i], _AXIS_RADIUS), dtype=int)
+    if len(near) < _MIN_NEIGHBOURS:
+        return None
+    local = xy[near] - xy[near].mean(axis=0)
+    vals, vecs = np.linalg.eigh(local.T @ local)
+    if vals[1] < _MIN_ELONGATION * max(vals[0], 1e-12):
+        return None  # no clear handle direction here (a plate, a corner)
+    along, across = vecs[:, 1], vecs[:, 0]
+    rel = xy[near] - xy[i]
+    slab = near[np.abs(rel @ along) <= _FINGER_HALF_WIDTH]
+    p = (xy[slab] - xy[i]) @ across
+    if len(slab) < _MIN_SLICE_POINTS or np.ptp(p) > _MAX_GRASP_SPAN:
+        return None
+    top = float(points[slab, 2].max())
+    if top - support < _MIN_GRASP_HEIGHT:
+        return None
+    g = xy[i] + 0.5 * (p.min() + p.max()) * across
+    return ViewGrasp(np.array([g[0], g[1], support + 0.5 * (top - support)]),
+                     np.array([across[0], across[1], 0.0]), top)
 
 
 def _contact_state(env: WeighingEnv, hand: np.ndarray, min_cos: float) -> tuple[bool, bool]:

@@ -5,12 +5,8 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable, Sequence
 
-import numpy as np
-
-from toolanalogy_envs import make_tool, rollout
+from toolanalogy_reasoner.candidates import candidate_scene
 from toolanalogy_reasoner.pipeline.results import ExecutionAttempt, Selection
-from toolanalogy_reasoner.pipeline.select import object_pose
-from toolanalogy_reasoner.tasks import lookup_task
 
 __all__ = ["execute"]
 
@@ -25,8 +21,10 @@ def execute(
     """Run the suitable candidates, best first, until one succeeds (the paper's real-robot step).
 
     Each candidate runs the task's skill with the keypoints transferred from the fitted source
-    tool. In simulation the candidate's true mesh and mass stand in for the real object; its
-    own keypoints and labels are not used (they are replaced by the transferred ones).
+    tool, through its scene handle (:meth:`~toolanalogy_reasoner.perception.CandidateScene.
+    run_task`). In simulation the candidate's true mesh and mass stand in for the real object;
+    its own keypoints and labels are not used (they are replaced by the transferred ones). A
+    selection without handles (built by hand) looks its candidates up by name.
 
     Args:
         selection: The result of :func:`select`.
@@ -38,16 +36,15 @@ def execute(
     Returns:
         The selection with :attr:`Selection.executions` filled in.
     """
-    env_id = lookup_task(selection.task).env_id
     attempts = []
     for report in selection.suitable[:max_attempts]:
-        real = make_tool(report.name)
-        pos, rot = object_pose(selection.task, real, report.observation_seed)
-        local = {k: rot.T @ (np.asarray(v) - pos) for k, v in report.keypoints.items()}
-        tool = dataclasses.replace(real, name=f"{report.name}[transferred]", keypoints=local,
-                                   assembly=None, metadata={})
+        scene = selection.scenes.get(report.name) or candidate_scene(report.name,
+                                                                     selection.task)
+        local = scene.transferred_keypoints(report.observation_seed, report.keypoints)
         run_seeds = tuple(seeds) if seeds is not None else (report.observation_seed,)
-        results = [rollout(env_id, tool, seed=s) for s in run_seeds]
+        results = [scene.run_task(report.observation_seed, report.keypoints, rollout_seed=s)
+                   for s in run_seeds]
+        scene.close()
         successes = tuple(bool(r.success) for r in results)
         attempt = ExecutionAttempt(
             name=report.name, success=2 * sum(successes) > len(successes), seeds=run_seeds,

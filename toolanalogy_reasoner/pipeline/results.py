@@ -117,7 +117,8 @@ class Selection:
         source_tool: The model's source tool.
         candidates: Reports, best first: suitable ones by score, then the rejected ones.
         executions: Execution attempts in order (empty unless executed).
-        notes: Remarks (e.g. the VLM second opinion was skipped, and why).
+        notes: Remarks (the sensing; the VLM second opinion was skipped, and why).
+        scenes: ``{name: scene handle}`` of the candidates, for execution (not serialised).
     """
 
     task: str
@@ -125,6 +126,7 @@ class Selection:
     candidates: tuple[CandidateReport, ...]
     executions: tuple[ExecutionAttempt, ...] = ()
     notes: tuple[str, ...] = ()
+    scenes: Mapping[str, Any] = dataclasses.field(default_factory=dict, repr=False)
 
     @property
     def suitable(self) -> tuple[CandidateReport, ...]:

@@ -3,12 +3,17 @@
 Per object (:meth:`Selector.assess`): one depth view in the task scene, optionally completed
 by symmetry; the Chamfer fit of the source tool's causal sliders; the keypoints transferred to
 the observed cloud; when mass is causal, a lift at the transferred grasp point and a mass from
-the joint torques; the decision (:mod:`toolanalogy_reasoner.classify.decision`). An object that
-looks hollow gets the VLM boundary classifier's verdict as a second opinion when an endpoint is
-configured.
+the joint torques (or the mass the candidate's file states); the decision
+(:mod:`toolanalogy_reasoner.classify.decision`). An object that looks hollow gets the VLM
+boundary classifier's verdict as a second opinion when an endpoint is configured.
 
-Nothing of a candidate but its rendered pixels and its joint torques reaches the classifier:
-its mesh, mass, keypoints and labels only populate the simulated scene.
+The boundary is structural: :meth:`Selector.assess` takes a candidate's scene handle
+(:class:`~toolanalogy_reasoner.perception.CandidateScene`), never a Tool, and reads from it only
+depth frames, lift logs, its label and a stated mass. :func:`select`, the caller, builds the
+handles from library names, tool files, mesh files or Tools
+(:func:`~toolanalogy_reasoner.candidates.candidate_scenes`). Sensing is realistic by default
+(:mod:`~toolanalogy_reasoner.perception.sensors`); ``ideal_sensing=True`` reproduces the
+simulator's exact signals and privileged read-outs used before.
 """
 
 from __future__ import annotations
@@ -18,13 +23,13 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any, Literal
 
-import gymnasium as gym
 import numpy as np
 import trimesh
 
 from toolanalogy_envs import make_tool
 from toolanalogy_envs.errors import ToolAnalogyError
 from toolanalogy_envs.tool import Tool
+from toolanalogy_reasoner.candidates import candidate_scenes
 from toolanalogy_reasoner.classify.chamfer import (
     ChamferClassifier,
     Classification,
@@ -46,11 +51,16 @@ from toolanalogy_reasoner.errors import PipelineError
 from toolanalogy_reasoner.geometry import as_cloud, invert
 from toolanalogy_reasoner.ground_truth import library_objects
 from toolanalogy_reasoner.perception import (
+    IDEAL,
+    REALISTIC,
+    CandidateScene,
     Observation,
+    Sensing,
     complete_symmetric,
-    estimate_mass,
+    observe,
     observe_object,
 )
+from toolanalogy_reasoner.perception.lift import weigh
 from toolanalogy_reasoner.pipeline.models import load_model
 from toolanalogy_reasoner.pipeline.results import CandidateReport, Selection
 from toolanalogy_reasoner.ranking import rank_candidates
@@ -70,7 +80,6 @@ __all__ = [
     "classify_points",
     "default_fit_config",
     "hollow_fraction",
-    "object_pose",
     "select",
 ]
 
@@ -201,21 +210,6 @@ def hollow_fraction(fitted_tool: Tool, transform: np.ndarray, points: np.ndarray
     return float(inside.mean()) if len(inside) else 0.0
 
 
-def object_pose(task: str, tool: Tool, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """Where the task scene put the (real) object at a seed: position (3,) [m] and rotation
-    (3, 3).
-
-    Simulation only: it registers the stand-in mesh with the world, which a real robot never
-    needs because it acts on world-frame keypoints directly.
-    """
-    env = gym.make(lookup_task(task).env_id, tool=tool).unwrapped
-    try:
-        env.reset(seed=seed)
-        return env.tool_pose()
-    finally:
-        env.close()
-
-
 def _vlm_client(vlm: VLMChoice | Literal[False]) -> tuple[VLMClient | None, str | None]:
     """``(client, None)``, or ``(None, why the second opinion is skipped)``."""
     if vlm is False or vlm is None:
@@ -230,7 +224,8 @@ def _vlm_client(vlm: VLMChoice | Literal[False]) -> tuple[VLMClient | None, str 
 
 
 def _boundary_clouds(model: CausalModel, task: str, seed: int, features: Sequence[str],
-                     n_points: int) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+                     n_points: int, sensing: Sensing
+                     ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Observed clouds (n, 3) [m] of each causal feature's smallest and largest working tool."""
     source = make_tool(model.source_tool)
     table = feature_table(source, [f.name for f in model.features])
@@ -242,7 +237,8 @@ def _boundary_clouds(model: CausalModel, task: str, seed: int, features: Sequenc
         for side in ("low", "high"):
             slider = rec.boundary_tools[side]["slider"]
             tool = edit(source, {table[rec.name]: float(slider)})
-            clouds.append(observe_object(task, tool, seed=seed, n_points=n_points).points)
+            clouds.append(observe_object(task, tool, seed=seed, n_points=n_points,
+                                         sensing=sensing).points)
         out[rec.name] = (clouds[0], clouds[1])
     return out
 
@@ -260,7 +256,8 @@ def _mass_estimate(weighed: dict[str, Any]) -> Estimate:
     if not weighed["lower_bound"]:
         return Measured(float(weighed["kg"]))
     if "error" in weighed:
-        why = "the transferred grasp point is off the object, so it was not lifted"
+        why = weighed.get("why", "the transferred grasp point is off the object, so it was "
+                                 "not lifted")
     elif weighed["saturated"]:
         why = "a joint reached its torque limit while lifting it"
     else:
@@ -314,25 +311,32 @@ class Selector:
                                  if f.causal and f.kind == "geometric"]
         self.client, self.vlm_skip = _vlm_client(vlm)
 
-    def assess(self, obj: str | Tool, *, seed: int = 0,
+    def assess(self, scene: CandidateScene, *, seed: int = 0,
                name: str | None = None) -> CandidateReport:
-        """Observe, weigh and classify one object.
+        """Observe, weigh and classify one candidate through its scene handle.
 
         Args:
-            obj: The object: a registered name or a ``toolanalogy_envs.Tool``. It only
-                populates the simulated scene; the reasoner sees its depth pixels and joint
-                torques, nothing else.
+            scene: The candidate's :class:`~toolanalogy_reasoner.perception.CandidateScene`
+                (build it with :func:`~toolanalogy_reasoner.candidates.candidate_scene`); the
+                reasoner sees its depth frames, lift logs, label and stated mass, nothing else.
             seed: Scene seed (where the task puts the object when it is observed and weighed).
-            name: Display name (default the object's name).
+            name: Display name (default the handle's label).
 
         Returns:
             The :class:`CandidateReport`.
+
+        Raises:
+            PipelineError: ``scene`` is not a scene handle (a Tool or a name: build a handle).
         """
+        if not isinstance(scene, CandidateScene):
+            raise PipelineError(
+                f"Selector.assess takes a candidate's scene handle, not a "
+                f"{type(scene).__name__}; build one with toolanalogy_reasoner.candidates."
+                "candidate_scene(obj, task) (obj: a library name, a tool or mesh file, a Tool)")
         seconds: dict[str, float] = {}
         t0 = time.perf_counter()
-        real = make_tool(obj) if isinstance(obj, str) else obj  # the "real" object
-        name = name or (obj if isinstance(obj, str) else str(real.name))
-        obs = observe_object(self.task, real, seed=seed, n_points=self.n_points)
+        name = name or scene.label
+        obs = observe(scene, seed=seed, n_points=self.n_points)
         cloud = complete_symmetric(obs).points if self.complete else obs.points
         seconds["observe"] = time.perf_counter() - t0
         t0 = time.perf_counter()
@@ -348,14 +352,15 @@ class Selector:
         seconds["classify"] = time.perf_counter() - t0
         weighed = None
         if self.mass_feature is not None:
-            weighed = self._weigh(real, seed, keypoints, seconds)
+            weighed = self._weigh(scene, seed, keypoints, seconds)
             t0 = time.perf_counter()
             fit = FitResult(dict(result.sliders), result.fitted_tool, result.transform,
                             result.chamfer, result.seconds, 0, 0, result.method)
             result = self.classifier.decide(fit, mass=_mass_estimate(weighed), name=name)
             seconds["classify"] += time.perf_counter() - t0
         hollow = hollow_fraction(result.fitted_tool, result.transform, obs.points)
-        decision, opinion = self._second_opinion(result.decision, hollow, obs, seed, seconds)
+        decision, opinion = self._second_opinion(result.decision, hollow, obs, seed, seconds,
+                                                 scene.sensing)
         return CandidateReport(
             name=name, suitable=decision.suitable, score=float(decision.margin),
             explanation=decision.explanation, inferred=dict(decision.inferred),
@@ -364,25 +369,30 @@ class Selector:
             keypoints=keypoints, classification=result, observation_seed=int(seed),
             seconds=seconds)
 
-    def _weigh(self, real: Tool, seed: int, keypoints: dict[str, np.ndarray],
+    def _weigh(self, scene: CandidateScene, seed: int, keypoints: dict[str, np.ndarray],
                seconds: dict[str, float]) -> dict[str, Any]:
-        """Lift the object at its transferred grasp point; the reading as JSON (``kg``,
-        ``lower_bound``, ``saturated``, ``lifted``, and ``error`` when it could not be lifted)."""
+        """The candidate's mass as JSON (``kg``, ``lower_bound``, ``saturated``, ``lifted``;
+        ``declared`` when its file states it; ``error`` when it could not be lifted): the
+        stated mass, or a lift at its transferred grasp point."""
         t0 = time.perf_counter()
-        pos, rot = object_pose(self.task, real, seed)
-        grasp_local = rot.T @ (keypoints["grasp"] - pos)
+        if scene.declared_mass is not None:
+            seconds["weigh"] = 0.0
+            return {"kg": float(scene.declared_mass), "lower_bound": False,
+                    "saturated": False, "lifted": False, "declared": True}
         try:
-            est = estimate_mass(self.task, real, seed=seed, grasp_point=grasp_local)
+            est = weigh(scene, seed=seed, grasp_point=keypoints["grasp"])
             weighed: dict[str, Any] = {"kg": est.kg, "lower_bound": est.lower_bound,
-                       "saturated": est.saturated, "lifted": est.lifted}
+                                       "saturated": est.saturated, "lifted": est.lifted}
         except ToolAnalogyError as exc:  # the grasp point is off the object: no lift
             weighed = {"kg": 0.0, "lower_bound": True, "saturated": False, "lifted": False,
                        "error": str(exc)}
+            if not scene.sensing.ideal:
+                weighed["why"] = f"it could not be lifted ({exc})"
         seconds["weigh"] = time.perf_counter() - t0
         return weighed
 
     def _second_opinion(self, decision: Decision, hollow: float, obs: Observation, seed: int,
-                        seconds: dict[str, float]
+                        seconds: dict[str, float], sensing: Sensing
                         ) -> tuple[Decision, dict[str, Any] | None]:
         """The decision after the VLM second opinion on a hollow-looking object, and the
         opinion as JSON (``{"skipped": why}`` without a client; None when not asked)."""
@@ -394,7 +404,7 @@ class Selector:
                     {"skipped": self.vlm_skip})
         t0 = time.perf_counter()
         clouds = _boundary_clouds(self.model, self.task, seed, self.geometric_causal,
-                                  self.n_points)
+                                  self.n_points, sensing)
         ranges = {f: (*self.by_name[f].working_range, self.by_name[f].unit) for f in clouds}
         verdict = VLMBoundaryClassifier(self.client, task=self.task).classify(
             obs.points, clouds, ranges=ranges)
@@ -407,25 +417,39 @@ def select(
     model: ModelLike,
     *,
     task: str | None = None,
-    objects: Sequence[str] | None = None,
+    objects: Sequence[str | pathlib.Path | Tool | CandidateScene] | None = None,
     seed: int = 0,
     method: str = DEFAULT_METHOD,
     complete: bool = False,
     vlm: VLMChoice = "auto",
     n_points: int = 2048,
     fit_config: FitConfig | None = None,
+    ideal_sensing: bool = False,
+    mass: float | None = None,
+    scale: float = 1.0,
+    up: str = "z",
+    weigh: bool = False,
     log: Callable[[str], None] | None = None,
 ) -> Selection:
-    """Observe, weigh and classify every candidate object of the model's task, and rank them.
+    """Observe, weigh and classify candidate objects for the model's task, and rank them.
 
     Per object see :meth:`Selector.assess` (and the module docstring).
 
     Args:
         model: A ``model.json`` path or a loaded causal model.
         task: The task to select for; the model must have been trained for it.
-        objects: Candidate names; default every library object of the task.
+        objects: Candidates: library names, tool files (``.json``), mesh files (with or without
+            a sidecar ``<stem>.json``), Tools, or prepared scene handles
+            (:func:`~toolanalogy_reasoner.candidates.load_candidate` says how each is read);
+            default every library object of the task.
         seed: Scene seed (where the task puts each object when it is observed).
         method, complete, vlm, n_points, fit_config: See :class:`Selector`.
+        ideal_sensing: Exact depth, the simulator's object mask and the privileged weighing of
+            before (to reproduce old figures); default realistic sensing
+            (:mod:`~toolanalogy_reasoner.perception.sensors`).
+        mass: Simulated mass [kg] of the mesh files that state none (the robot weighs them).
+        scale, up: Units and up axis of mesh files without a sidecar saying so.
+        weigh: Weigh tool files and sidecar meshes too, rather than use their stated mass.
         log: Called with one line per candidate as it is done (None: silent).
 
     Returns:
@@ -434,24 +458,36 @@ def select(
     Raises:
         ModelTaskMismatchError: The model was trained for another task.
         ModelFileError: A bad model file.
-        PipelineError: No candidates.
+        PipelineError: No candidates, or a candidate that cannot be loaded
+            (:class:`~toolanalogy_reasoner.candidates.CandidateError`).
     """
     selector = Selector(model, task=task, method=method, complete=complete, vlm=vlm,
                         n_points=n_points, fit_config=fit_config)
-    names = list(objects) if objects is not None else library_objects(selector.task)
-    if not names:
+    specs = list(objects) if objects is not None else library_objects(selector.task)
+    if not specs:
         raise PipelineError(f"no candidate objects for task {selector.task!r}; pass "
                             "objects=[...] or register library objects for the task")
+    sensing = IDEAL if ideal_sensing else REALISTIC
+    given = [s for s in specs if not isinstance(s, CandidateScene)]
+    built = iter(candidate_scenes(given, selector.task, sensing=sensing, mass=mass,
+                                  scale=scale, up=up, weigh=weigh) if given else [])
+    scenes = [s if isinstance(s, CandidateScene) else next(built) for s in specs]
     reports = []
-    for name in names:
-        report = selector.assess(name, seed=seed)
-        reports.append(report)
-        if log is not None:
-            log(f"{name}: {report.explanation}")
-    notes = []
+    try:
+        for scene in scenes:
+            report = selector.assess(scene, seed=seed)
+            reports.append(report)
+            scene.close()
+            if log is not None:
+                log(f"{report.name}: {report.explanation}")
+    finally:
+        for scene in scenes:
+            scene.close()
+    notes = [f"sensing: {sensing.name}"]
     if selector.vlm_skip is not None and any(r.second_opinion for r in reports):
         notes.append(f"VLM second opinion skipped for hollow-looking objects: "
                      f"{selector.vlm_skip}")
     ranked = rank_candidates(reports)
     return Selection(task=selector.task, source_tool=selector.model.source_tool,
-                     candidates=tuple(ranked), notes=tuple(notes))
+                     candidates=tuple(ranked), notes=tuple(notes),
+                     scenes={r.name: sc for r, sc in zip(reports, scenes, strict=True)})
