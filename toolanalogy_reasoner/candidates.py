@@ -124,8 +124,8 @@ def load_candidate(spec: str | pathlib.Path | Tool, *, mass: float | None = None
             raise CandidateError(f"tool file {text!r} states its mass; drop mass= (--mass), "
                                  "or pass weigh=True (--weigh) to have the robot weigh it")
         tool = load_tool_file(path)
-        return Candidate(tool, str(tool.name), None if weigh else float(tool.mass),
-                         "tool file")
+        label = str(tool.name) if "name" in _json_of(path) else path.stem
+        return Candidate(tool, label, None if weigh else float(tool.mass), "tool file")
     if suffix not in SUPPORTED_FORMATS:
         raise CandidateError(f"unsupported candidate file {text!r}: give a tool file (.json) "
                              f"or a mesh ({', '.join(SUPPORTED_FORMATS)})")
@@ -219,8 +219,12 @@ def candidate_scenes(specs: Sequence[str | pathlib.Path | Tool], task: str, *,
 
 
 def _sidecar(path: pathlib.Path) -> dict:
-    sidecar = path.with_suffix(".json")
+    """A mesh's sidecar JSON ({} when there is none or it does not parse)."""
+    return _json_of(path.with_suffix(".json"))
+
+
+def _json_of(path: pathlib.Path) -> dict:
     try:
-        return json.loads(sidecar.read_text()) if sidecar.exists() else {}
+        return json.loads(path.read_text()) if path.exists() else {}
     except json.JSONDecodeError:
         return {}

@@ -136,9 +136,12 @@ class DepthFrame:
             workspace taken before the candidate was put down and the robot's own model give
             it; movable things (a puck, candies, a bottle) are not in it. Realistic sensing
             only (None otherwise); 0 where the map has no surface.
+        frames: How many frames ``depth`` averages (its noise is the depth model's divided by
+            the square root of this).
     """
 
     camera: CameraPose
     depth: np.ndarray
     object_mask: np.ndarray | None = None
     reference: np.ndarray | None = None
+    frames: int = 1

@@ -12,9 +12,12 @@ point-cloud camera (``"overview"``), in two steps, as a robot with a zoom or a m
 camera would:
 
 1. find the object in the fixed camera's image and take the centroid of its back-projected
-   pixels;
+   pixels (with realistic sensing the fixed camera holds still for 8 frames, a quarter of a
+   second at 30 Hz, and averages them: a 1.2 cm stick on a table 1.8 m away stands only 2.5
+   axial standard deviations above it in one frame, 7 in the average);
 2. put a camera on the same line of sight, aimed at that centroid, start 0.4 m from it and back
    off by 25 % until the object's silhouette no longer touches the image border (at most 6 m).
+   This close-up, the one the fit uses, is a single frame.
 
 So the viewing *direction* is the task's, while the object fills the image (the fixed overview
 camera sees a stick on the table as a few hundred pixels at 320 x 240; the close-up sees
@@ -67,6 +70,7 @@ _MAX_DISTANCE = 6.0  # [m] farthest close-up distance tried
 _BACK_OFF = 1.25  # close-up distance growth factor per try
 _BORDER = 2  # [px] an object pixel this close to the image edge counts as cut off
 _SUPPORT_WINDOW = 0.25  # [m] horizontal margin around the object used to find the support plane
+_SEARCH_FRAMES = 8  # frames the fixed camera averages to find the object (realistic sensing)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -219,10 +223,12 @@ class _Looker:
         self.scene, self.seed, self.where = scene, seed, where
         self.rng = np.random.default_rng([seed, 1])  # the segmentation's RANSAC samples
 
-    def shot(self, camera: str | CameraPose) -> tuple[DepthFrame, np.ndarray, float]:
-        """A frame, the object's mask in it (h, w) and the support height [m] (NaN when the
-        sensing is ideal: it is then found from the background afterwards)."""
-        frame = self.scene.capture(self.seed, camera, where=self.where)
+    def shot(self, camera: str | CameraPose, frames: int = 1
+             ) -> tuple[DepthFrame, np.ndarray, float]:
+        """A frame (the mean of ``frames``), the object's mask in it (h, w) and the support
+        height [m] (NaN when the sensing is ideal: it is then found from the background
+        afterwards)."""
+        frame = self.scene.capture(self.seed, camera, where=self.where, frames=frames)
         if frame.object_mask is not None:
             return frame, np.array(frame.object_mask), float("nan")
         try:
@@ -234,7 +240,7 @@ class _Looker:
     def close_up(self) -> tuple[DepthFrame, np.ndarray, float]:
         """Find the object with the scene's fixed camera, then frame it with a closer one."""
         fixed = self.scene.fixed_camera(self.where)
-        frame, mask, _ = self.shot(fixed)
+        frame, mask, _ = self.shot(fixed, frames=_SEARCH_FRAMES)
         if not mask.any():
             raise PerceptionError(
                 f"the object is not visible from the task camera {fixed!r}, so it cannot be "

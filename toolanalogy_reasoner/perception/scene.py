@@ -125,9 +125,11 @@ class CandidateScene(abc.ABC):
         """The fixed camera of the task or weighing scene (the framing loop starts there)."""
 
     @abc.abstractmethod
-    def capture(self, seed: int, camera: str | CameraPose, *, where: str = "task") -> DepthFrame:
+    def capture(self, seed: int, camera: str | CameraPose, *, where: str = "task",
+                frames: int = 1) -> DepthFrame:
         """One depth frame of the candidate's scene at ``seed`` (``where``: ``"task"`` or
-        ``"weighing"``)."""
+        ``"weighing"``); with ``frames`` > 1 the camera holds still for that many frames and
+        each pixel is the mean of its returns (no return where fewer than half returned)."""
 
     @abc.abstractmethod
     def lift(self, seed: int, plan: LiftPlan) -> LiftRecord:
@@ -175,7 +177,7 @@ class _Stage:
         self.shooter = Shooter(env, self.data)
 
     def frame(self, camera: str | CameraPose, sensing: Sensing,
-              rng: np.random.Generator) -> DepthFrame:
+              rng: np.random.Generator, frames: int = 1) -> DepthFrame:
         env = self.env
         if isinstance(camera, str):
             names = [env.model.camera(i).name for i in range(env.model.ncam)]
@@ -189,8 +191,12 @@ class _Stage:
         if sensing.ideal:
             return DepthFrame(pose, depth, object_mask=mask)
         valid = (depth > 0) & (depth < self.shooter.far)
-        noisy = sensing.depth.apply(depth, pose.focal, rng, valid=valid)
-        return DepthFrame(pose, noisy, reference=self.shooter.map_depth(cam))
+        shots = np.stack([sensing.depth.apply(depth, pose.focal, rng, valid=valid)
+                          for _ in range(max(1, int(frames)))])
+        returns = (shots > 0).sum(axis=0)
+        noisy = np.where(2 * returns >= len(shots),
+                         shots.sum(axis=0) / np.maximum(returns, 1), 0.0)
+        return DepthFrame(pose, noisy, reference=self.shooter.map_depth(cam), frames=len(shots))
 
     def close(self) -> None:
         self.shooter.close()
@@ -210,7 +216,8 @@ class EnvScene:
     def fixed_camera(self, where: str = "task") -> str:
         return self._camera
 
-    def capture(self, seed: int, camera: str | CameraPose, *, where: str = "task") -> DepthFrame:
+    def capture(self, seed: int, camera: str | CameraPose, *, where: str = "task",
+                frames: int = 1) -> DepthFrame:
         return self._stage.frame(camera, self.sensing, np.random.default_rng(seed))
 
     def close(self) -> None:
@@ -261,11 +268,12 @@ class SimulatedScene(CandidateScene):
     def fixed_camera(self, where: str = "task") -> str:
         return self._task_camera if where == "task" else WeighingEnv.pointcloud_camera
 
-    def capture(self, seed: int, camera: str | CameraPose, *, where: str = "task") -> DepthFrame:
+    def capture(self, seed: int, camera: str | CameraPose, *, where: str = "task",
+                frames: int = 1) -> DepthFrame:
         if where not in _WHERE:
             raise PerceptionError(f"where must be one of {_WHERE}, got {where!r}")
         stage = self._stage(where, int(seed))
-        return stage.frame(camera, self.sensing, _capture_rng(seed, where, camera))
+        return stage.frame(camera, self.sensing, _capture_rng(seed, where, camera), frames)
 
     def lift(self, seed: int, plan: LiftPlan) -> LiftRecord:
         if self.sensing.ideal:

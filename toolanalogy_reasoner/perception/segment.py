@@ -8,7 +8,8 @@ into the candidate's pixels and the height of the surface it rests on, in four s
    own model give it, cf. Finman et al. 2013, "Toward lifelong object segmentation from change
    detection in dense RGB-D maps"): a pixel is *new* where the sensor saw something nearer than
    the map by more than three axial standard deviations of the depth model at the map's depth
-   and incidence (and, where the map has no surface, wherever it saw something).
+   and incidence (divided by the square root of the frames a frame averages), and, where the
+   map has no surface, wherever it saw something.
 2. **Support plane** by RANSAC (Fischler & Bolles 1981) on the pixels that are not new, within
    25 cm (horizontally) of the new ones and no higher than their lowest point: planes within
    10 deg of horizontal (the robot knows which way gravity points), inliers within three
@@ -150,7 +151,8 @@ def segment_candidate(frame: DepthFrame, model: DepthNoise,
     cam, depth, ref = frame.camera, np.asarray(frame.depth), np.asarray(frame.reference)
     seen = depth > 0
     ref_theta = incidence(ref, cam.focal, ref > 0)
-    ref_sigma = model.axial_sigma(ref, ref_theta)
+    averaged = np.sqrt(max(1, frame.frames))  # the noise of a mean of frames
+    ref_sigma = model.axial_sigma(ref, ref_theta) / averaged
     new = seen & ((ref <= 0) | (depth < ref - _SIGMAS * ref_sigma))
     if not new.any():
         raise PerceptionError("nothing in view differs from the workspace map: the candidate is "
@@ -164,7 +166,7 @@ def segment_candidate(frame: DepthFrame, model: DepthNoise,
                               "use another camera or pose")
     plane = _support(cam, depth, seen & ~new, ref_sigma, pts[chosen], rng)
     if plane is not None:  # drop the support's own noise that the change test let through
-        above = plane.above(pts) > _SIGMAS * model.axial_sigma(depth[new])
+        above = plane.above(pts) > _SIGMAS * model.axial_sigma(depth[new]) / averaged
         rows, cols, pts, link = rows[above], cols[above], pts[above], link[above]
         chosen = _largest_footprint(pts, link)
         if chosen is None:
