@@ -11,7 +11,7 @@ import trimesh
 from scipy.spatial import cKDTree
 
 from toolanalogy_envs import make_tool
-from toolanalogy_envs.errors import UnknownNameError
+from toolanalogy_envs.errors import SimulationError, UnknownNameError
 from toolanalogy_reasoner.perception import (
     CameraPose,
     PerceptionError,
@@ -20,7 +20,7 @@ from toolanalogy_reasoner.perception import (
     observe_object,
 )
 from toolanalogy_reasoner.perception.completion import reflect
-from toolanalogy_reasoner.perception.mass import payload_wrench
+from toolanalogy_reasoner.perception.mass import MassEstimate, best_reading, payload_wrench
 
 
 def _true_surface(task: str, name: str, seed: int, n: int = 20000) -> np.ndarray:
@@ -325,3 +325,25 @@ def test_bad_mass_requests_fail_clearly():
         estimate_mass("pull", "hockey_stick", seed=0, grasp="anywhere")
     with pytest.raises(UnknownNameError):
         estimate_mass("juggle", "hockey_stick", seed=0)
+
+
+def test_the_grasp_plan_stops_at_the_first_full_reading_and_keeps_the_largest_bound():
+    def reading(kg, lifted):
+        return MassEstimate(kg=kg, saturated=False, lifted=lifted, details={})
+
+    def weigh_one(grasp):
+        if grasp == "off":
+            raise SimulationError("unstable")
+        return {"end": reading(0.2, False), "tip": reading(0.3, False),
+                "middle": reading(0.5, True), "never": reading(9.0, True)}[grasp]
+
+    plan = [("a", "off"), ("b", "end"), ("c", "tip"), ("d", "middle"), ("e", "never")]
+    best, attempts = best_reading(plan, weigh_one)
+    assert best.kg == 0.5 and [a["grasp"] for a in attempts] == ["a", "b", "c", "d"]
+    assert "error" in attempts[0] and attempts[2]["lower_bound"]
+    best, _ = best_reading(plan[:3], weigh_one)
+    assert best.kg == 0.3 and best.lower_bound
+    with pytest.raises(SimulationError, match="unstable"):
+        best_reading(plan[:1], weigh_one)
+    with pytest.raises(PerceptionError, match="grasp plan is empty"):
+        best_reading([], weigh_one)

@@ -46,8 +46,6 @@ near the robot's base) would not be told apart; the ideal weighing can and does.
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
 from toolanalogy_envs.errors import ToolAnalogyError
@@ -64,6 +62,7 @@ from toolanalogy_reasoner.perception.mass import (
     MassEstimate,
     ViewGrasp,
     _UnloadedArm,
+    best_reading,
     view_grasp,
 )
 from toolanalogy_reasoner.perception.observe import Observation, observe
@@ -109,25 +108,13 @@ def weigh(scene: CandidateScene, *, seed: int, grasp_point: np.ndarray | None = 
     plans = _plans(scene, view, grasp_point)
     if not plans:
         raise PerceptionError("no graspable cross-section was seen in the weighing scene")
-    attempts: list[dict[str, Any]] = []
-    readings: list[MassEstimate] = []
-    for label, grasp in plans:
-        plan = LiftPlan(grasp.point, grasp.closing, grasp.top, _after_camera(view.camera))
-        try:
-            est = measured_reading(scene.lift(seed, plan), view, scene.sensing)
-        except ToolAnalogyError as exc:
-            attempts.append({"grasp": label, "grasp_point": grasp.point, "error": str(exc)})
-            continue
-        attempts.append({"grasp": label, "grasp_point": grasp.point, "kg": est.kg,
-                         "lower_bound": est.lower_bound, "lifted": est.lifted,
-                         "saturated": est.saturated})
-        readings.append(est)
-        if not est.lower_bound:
-            break
-    if not readings:
-        raise PerceptionError(f"every weighing lift failed: {attempts[-1]['error']}")
-    full = [r for r in readings if not r.lower_bound]
-    best = full[0] if full else max(readings, key=lambda r: r.kg)
+    camera_after = _after_camera(view.camera)
+    try:
+        best, attempts = best_reading(plans, lambda grasp: measured_reading(
+            scene.lift(seed, LiftPlan(grasp.point, grasp.closing, grasp.top, camera_after)),
+            view, scene.sensing))
+    except ToolAnalogyError as exc:
+        raise PerceptionError(f"every weighing lift failed: {exc}") from exc
     best.details.update(task=scene.task, attempts=attempts, sensing="realistic",
                         seed=int(seed))
     return best

@@ -70,6 +70,7 @@ sees torques (and, for the grasp, depth pixels and the object's tracked pose).
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -89,7 +90,8 @@ from toolanalogy_envs.weighing import WeighingEnv
 from toolanalogy_reasoner.perception.observe import PerceptionError, observe_env
 from toolanalogy_reasoner.tasks import lookup_task
 
-__all__ = ["MassEstimate", "estimate_mass", "payload_wrench", "weighing_grasp"]
+__all__ = ["MassEstimate", "ViewGrasp", "best_reading", "estimate_mass", "payload_wrench",
+           "view_grasp", "weighing_grasp"]
 
 GRAVITY = 9.81  # [m/s^2] magnitude; the scenes use MuJoCo's default (0, 0, -9.81)
 _SETTLE = 0.6  # [s] hold before the measurement window
@@ -246,12 +248,32 @@ def estimate_mass(
                           dtype=float).reshape(3)
     obj = dataclasses.replace(obj, keypoints={**obj.keypoints, "grasp": keypoint})
     plan, view_grasp = _grasp_plan(obj, keypoint, seed, grasp)
+    best, attempts = best_reading(
+        plan, lambda point: _weigh(obj, point, keypoint, seed=seed, torque_noise=torque_noise))
+    best.details.update(task=task_name, attempts=attempts, view_grasp=view_grasp,
+                        grasp_mode=grasp)
+    return best
+
+
+def best_reading(plan: Sequence[tuple[str, Any]], weigh_one: Callable[[Any], MassEstimate]
+                 ) -> tuple[MassEstimate, list[dict[str, Any]]]:
+    """Weigh at each grasp of ``plan`` (``(label, grasp)``, a grasp being a tool-frame point or
+    a :class:`ViewGrasp`) in turn until one gives a full reading.
+
+    Returns:
+        The first full reading (else the largest bound) and every attempt as JSON (grasp label,
+        point, kg and flags, or the error).
+
+    Raises:
+        ToolAnalogyError: The last error, when every weighing failed.
+    """
     attempts: list[dict[str, Any]] = []
     readings: list[MassEstimate] = []
     error: Exception | None = None
-    for label, point in plan:
+    for label, grasp in plan:
+        point = getattr(grasp, "point", grasp)
         try:
-            est = _weigh(obj, point, keypoint, seed=seed, torque_noise=torque_noise)
+            est = weigh_one(grasp)
         except ToolAnalogyError as exc:  # unstable, or the grasp point is off the object
             attempts.append({"grasp": label, "grasp_point": point, "error": str(exc)})
             error = exc
@@ -263,13 +285,11 @@ def estimate_mass(
         if not est.lower_bound:
             break
     if not readings:
-        assert error is not None  # the plan is never empty, so a failed weighing left one
+        if error is None:
+            raise PerceptionError("nothing to weigh: the grasp plan is empty")
         raise error
     full = [r for r in readings if not r.lower_bound]
-    best = full[0] if full else max(readings, key=lambda r: r.kg)
-    best.details.update(task=task_name, attempts=attempts, view_grasp=view_grasp,
-                        grasp_mode=grasp)
-    return best
+    return (full[0] if full else max(readings, key=lambda r: r.kg)), attempts
 
 
 def _grasp_plan(obj: Tool, keypoint: np.ndarray, seed: int, grasp: str
