@@ -210,6 +210,7 @@ def plot(rows: list[dict], summary: dict, path: Path) -> None:
         ax.set_xticks(range(1, len(labels) + 1), labels, rotation=70, fontsize=7)
         ax.axhline(1.0, color="grey", lw=0.8, ls="--")
         ax.set_yscale("symlog", linthresh=0.1)
+        ax.set_ylim(bottom=0.0)
         ax.set_ylabel("|fitted - true| [sweep steps]")
         ax.set_title(f"{task}: {len(mine)} edits (blue ideal, orange realistic)")
     fig.tight_layout()
