@@ -70,6 +70,7 @@ sees torques (and, for the grasp, depth pixels and the object's tracked pose).
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -89,7 +90,8 @@ from toolanalogy_envs.weighing import WeighingEnv
 from toolanalogy_reasoner.perception.observe import PerceptionError, observe_env
 from toolanalogy_reasoner.tasks import lookup_task
 
-__all__ = ["MassEstimate", "estimate_mass", "payload_wrench", "weighing_grasp"]
+__all__ = ["MassEstimate", "ViewGrasp", "best_reading", "estimate_mass", "payload_wrench",
+           "view_grasp", "weighing_grasp"]
 
 GRAVITY = 9.81  # [m/s^2] magnitude; the scenes use MuJoCo's default (0, 0, -9.81)
 _SETTLE = 0.6  # [s] hold before the measurement window
@@ -246,12 +248,32 @@ def estimate_mass(
                           dtype=float).reshape(3)
     obj = dataclasses.replace(obj, keypoints={**obj.keypoints, "grasp": keypoint})
     plan, view_grasp = _grasp_plan(obj, keypoint, seed, grasp)
+    best, attempts = best_reading(
+        plan, lambda point: _weigh(obj, point, keypoint, seed=seed, torque_noise=torque_noise))
+    best.details.update(task=task_name, attempts=attempts, view_grasp=view_grasp,
+                        grasp_mode=grasp)
+    return best
+
+
+def best_reading(plan: Sequence[tuple[str, Any]], weigh_one: Callable[[Any], MassEstimate]
+                 ) -> tuple[MassEstimate, list[dict[str, Any]]]:
+    """Weigh at each grasp of ``plan`` (``(label, grasp)``, a grasp being a tool-frame point or
+    a :class:`ViewGrasp`) in turn until one gives a full reading.
+
+    Returns:
+        The first full reading (else the largest bound) and every attempt as JSON (grasp label,
+        point, kg and flags, or the error).
+
+    Raises:
+        ToolAnalogyError: The last error, when every weighing failed.
+    """
     attempts: list[dict[str, Any]] = []
     readings: list[MassEstimate] = []
     error: Exception | None = None
-    for label, point in plan:
+    for label, grasp in plan:
+        point = getattr(grasp, "point", grasp)
         try:
-            est = _weigh(obj, point, keypoint, seed=seed, torque_noise=torque_noise)
+            est = weigh_one(grasp)
         except ToolAnalogyError as exc:  # unstable, or the grasp point is off the object
             attempts.append({"grasp": label, "grasp_point": point, "error": str(exc)})
             error = exc
@@ -263,13 +285,11 @@ def estimate_mass(
         if not est.lower_bound:
             break
     if not readings:
-        assert error is not None  # the plan is never empty, so a failed weighing left one
+        if error is None:
+            raise PerceptionError("nothing to weigh: the grasp plan is empty")
         raise error
     full = [r for r in readings if not r.lower_bound]
-    best = full[0] if full else max(readings, key=lambda r: r.kg)
-    best.details.update(task=task_name, attempts=attempts, view_grasp=view_grasp,
-                        grasp_mode=grasp)
-    return best
+    return (full[0] if full else max(readings, key=lambda r: r.kg)), attempts
 
 
 def _grasp_plan(obj: Tool, keypoint: np.ndarray, seed: int, grasp: str
@@ -458,45 +478,95 @@ def weighing_grasp(tool: Tool | str, *, seed: int,
     return None if point is None else rot.T @ (point - pos)
 
 
+@dataclasses.dataclass(frozen=True)
+class ViewGrasp:
+    """A grasp read off seen points: where the fingers close and how.
+
+    Attributes:
+        point: The grasp (3,) [m], world frame: across the handle at the middle of the seen
+            cross-section, at half its top height above the support.
+        closing: Horizontal unit direction (3,) across the local handle axis.
+        top: Height [m] of the highest seen point in the cross-section.
+    """
+
+    point: np.ndarray
+    closing: np.ndarray
+    top: float
+
+
 def _grasp_from_points(points: np.ndarray, support: float,
                        camera: np.ndarray | None = None) -> np.ndarray | None:
     """The weighing grasp (3,) [m], world frame, from seen points (n, 3) (see
-    :func:`weighing_grasp`); None when no seen point is graspable.
+    :func:`weighing_grasp`); None when no seen point is graspable."""
+    grasp = view_grasp(points, support, camera)
+    return None if grasp is None else grasp.point
+
+
+def view_grasp(points: np.ndarray, support: float, camera: np.ndarray | None = None,
+               near: np.ndarray | None = None, max_radius: float | None = None
+               ) -> ViewGrasp | None:
+    """The graspable cross-section of seen points (n, 3) [m] nearest a point (module docstring).
 
     Each point stands for the surface patch its pixel covers, which grows with the square of
     its distance from the camera (3,) [m]; the centroid weighs the points by it, so the near
-    part of a long object does not pull it closer (unweighted without a camera)."""
+    part of a long object does not pull it closer (unweighted without a camera).
+
+    Args:
+        points: Seen points (n, 3) [m], world frame.
+        support: Height [m] of the surface they rest on.
+        camera: The camera's position (3,) [m], or None.
+        near: Horizontal position (2,) [m] to search from (default that weighted centroid).
+        max_radius: Only seen points at most this far [m] from the robot's vertical axis (the
+            world's z axis) are tried: the arm's reach. None: no limit.
+
+    Returns:
+        The :class:`ViewGrasp`, or None when no seen point is graspable.
+    """
     if len(points) < _MIN_NEIGHBOURS:
         return None
     xy = points[:, :2]
-    weight = (np.ones(len(points)) if camera is None
-              else np.sum((points - np.asarray(camera)) ** 2, axis=1))
-    centre = weight @ xy / weight.sum()
+    if near is None:
+        weight = (np.ones(len(points)) if camera is None
+                  else np.sum((points - np.asarray(camera)) ** 2, axis=1))
+        centre = weight @ xy / weight.sum()
+    else:
+        centre = np.asarray(near, dtype=float)[:2]
     tree = cKDTree(xy)
     step = max(1, len(points) // _MAX_CANDIDATES)
     candidates = np.arange(0, len(points), step)
+    if max_radius is not None:
+        candidates = candidates[np.linalg.norm(xy[candidates], axis=1) <= max_radius]
     order = candidates[np.argsort(np.linalg.norm(xy[candidates] - centre, axis=1),
                                   kind="stable")]
     for i in order:
-        near = np.asarray(tree.query_ball_point(xy[i], _AXIS_RADIUS), dtype=int)
-        if len(near) < _MIN_NEIGHBOURS:
-            continue
-        local = xy[near] - xy[near].mean(axis=0)
-        vals, vecs = np.linalg.eigh(local.T @ local)
-        if vals[1] < _MIN_ELONGATION * max(vals[0], 1e-12):
-            continue  # no clear handle direction here (a plate, a corner)
-        along, across = vecs[:, 1], vecs[:, 0]
-        rel = xy[near] - xy[i]
-        slab = near[np.abs(rel @ along) <= _FINGER_HALF_WIDTH]
-        p = (xy[slab] - xy[i]) @ across
-        if len(slab) < _MIN_SLICE_POINTS or np.ptp(p) > _MAX_GRASP_SPAN:
-            continue
-        top = float(points[slab, 2].max())
-        if top - support < _MIN_GRASP_HEIGHT:
-            continue
-        g = xy[i] + 0.5 * (p.min() + p.max()) * across
-        return np.array([g[0], g[1], support + 0.5 * (top - support)])
+        section = _section(points, xy, tree, int(i), support)
+        if section is not None:
+            return section
     return None
+
+
+def _section(points: np.ndarray, xy: np.ndarray, tree: cKDTree, i: int,
+             support: float) -> ViewGrasp | None:
+    """The cross-section between the fingers at seen point ``i``, if the fingers fit it."""
+    near = np.asarray(tree.query_ball_point(xy[i], _AXIS_RADIUS), dtype=int)
+    if len(near) < _MIN_NEIGHBOURS:
+        return None
+    local = xy[near] - xy[near].mean(axis=0)
+    vals, vecs = np.linalg.eigh(local.T @ local)
+    if vals[1] < _MIN_ELONGATION * max(vals[0], 1e-12):
+        return None  # no clear handle direction here (a plate, a corner)
+    along, across = vecs[:, 1], vecs[:, 0]
+    rel = xy[near] - xy[i]
+    slab = near[np.abs(rel @ along) <= _FINGER_HALF_WIDTH]
+    p = (xy[slab] - xy[i]) @ across
+    if len(slab) < _MIN_SLICE_POINTS or np.ptp(p) > _MAX_GRASP_SPAN:
+        return None
+    top = float(points[slab, 2].max())
+    if top - support < _MIN_GRASP_HEIGHT:
+        return None
+    g = xy[i] + 0.5 * (p.min() + p.max()) * across
+    return ViewGrasp(np.array([g[0], g[1], support + 0.5 * (top - support)]),
+                     np.array([across[0], across[1], 0.0]), top)
 
 
 def _contact_state(env: WeighingEnv, hand: np.ndarray, min_cos: float) -> tuple[bool, bool]:
