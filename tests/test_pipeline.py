@@ -130,10 +130,11 @@ def test_uneditable_features_are_recorded_with_the_reason_and_their_rate():
 
 
 # ----------------------------------------------------------------------------- train (bookkeeping)
-def test_train_writes_the_model_and_plot_and_a_rerun_simulates_nothing(tmp_path):
+@pytest.mark.parametrize("procedure", ["exhaustive", "sequential"])
+def test_train_writes_the_model_and_plot_and_a_rerun_simulates_nothing(tmp_path, procedure):
     out, store = tmp_path / "pull.json", tmp_path / "sweeps.sqlite"
     kwargs = dict(seeds=3, out=out, store=store, workers=0, rollout_fn=stub_rollout,
-                  progress=False, joint_cap=12)
+                  progress=False, joint_cap=12, procedure=procedure, active_budget=20)
     first = pipeline.train("pull", **kwargs)
     assert first.n_run > 0 and first.n_skipped == 0
     assert out.is_file() and pipeline.plot_path_for(out).is_file()
@@ -151,8 +152,10 @@ def test_train_writes_the_model_and_plot_and_a_rerun_simulates_nothing(tmp_path)
             assert lo <= feature["source_value"] <= hi
             assert set(feature["boundary_tools"]) == {"low", "high"}
     counts = data["counterfactuals"]
-    assert counts["n_sweep_tools"] == 70 and counts["uneditable_rate"] == 0.0
-    assert counts["n_tools"] == 1 + 70 + counts["n_refine_tools"] + counts["n_joint_tools"]
+    n_sweep = 70 if procedure == "exhaustive" else 14  # sequential: the scale's two ends
+    assert counts["n_sweep_tools"] == n_sweep and counts["uneditable_rate"] == 0.0
+    assert data["procedure"]["name"] == procedure
+    assert counts["n_tools"] == 1 + n_sweep + counts["n_refine_tools"] + counts["n_joint_tools"]
     assert counts["n_joint_tools"] <= 12
     assert {"suggest", "counterfactuals", "sweep", "discovery", "total"} <= set(data["timings"])
     joint = data["joint_grid"]

@@ -141,6 +141,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     result = train(args.task, suggester=args.suggester, seeds=args.seeds, out=out,
                    store=args.store, workers=args.workers, n_values=args.values,
                    refine_steps=args.refine, joint_cap=args.joint_cap, seed=args.seed,
+                   procedure=args.procedure, active_budget=args.active_budget,
                    progress=not args.no_progress,
                    log=None if args.json else (lambda line: print(line, flush=True)))
     if args.json:
@@ -151,7 +152,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
     t = result.timings
     print(f"{result.n_tools} counterfactual tools x {args.seeds} seeds: {result.n_run} rollouts "
           f"run, {result.n_skipped} from the store; {t['total']:.1f} s in all "
-          f"(sweeps {t['sweep'] + t['refine'] + t['joint']:.1f} s)")
+          f"(sweeps {t['sweep'] + t['refine'] + t['joint']:.1f} s, active sampling "
+          f"{t.get('active', 0.0):.1f} s, success model {t.get('success_model', 0.0):.1f} s)")
     return 0
 
 
@@ -332,24 +334,35 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
     p = _subcommand(
         sub, "train", _cmd_train,
         help="discover a task's causal features and write a causal model file",
-        description="Suggest features of the task's source tool, make 10 counterfactual "
-        "edits per feature, run each on N seeds with the resumable sweep runner, test which "
-        "features are causal (seed-stratified permutation test, Holm-corrected), refine the "
-        "causal working ranges, sample the joint grid of the causal features, and write "
-        "the model (JSON) and the sensitivity plot (<stem>_sensitivity.png) next to it. "
-        "Finished rollouts are kept in the store, so a rerun only simulates what is missing.",
+        description="Suggest features of the task's source tool, edit it along each, test "
+        "which features are causal (seed-stratified permutation test, Holm-corrected) and "
+        "find their working ranges, then spend a rollout budget on joint edits near the "
+        "boundary and fit the success model, and write the model (JSON) and the sensitivity "
+        "plot (<stem>_sensitivity.png) next to it. The default 'sequential' procedure bisects "
+        "each end of a working range and stops an edit's seeds once a sequential test "
+        "(SPRT) is sure of its verdict; 'exhaustive' runs 10 edits per feature on every seed, "
+        "refines the ranges' ends and samples a joint grid, as before. Finished rollouts are "
+        "kept in the store, so a rerun only simulates what is missing.",
     )
     p.add_argument("--task", required=True, help=_TASK_HELP)
     p.add_argument("--suggester", default="offline", choices=["offline", "vlm"],
                    help="feature suggester (default offline; vlm needs TOOLANALOGY_VLM_BASE_URL "
                    "and TOOLANALOGY_VLM_MODEL)")
-    p.add_argument("--seeds", type=int, default=10, help="seeds per counterfactual (default 10)")
+    p.add_argument("--procedure", default="sequential", choices=["sequential", "exhaustive"],
+                   help="discovery procedure (default sequential: bisected range ends, "
+                   "sequential seeds, one pool; exhaustive: the 10-edit grid on every seed)")
+    p.add_argument("--seeds", type=int, default=10,
+                   help="seeds per counterfactual (default 10; sequential: the most per edit)")
     p.add_argument("--values", type=int, default=10,
-                   help="edit values per feature (default 10)")
+                   help="exhaustive: edit values per feature (default 10)")
     p.add_argument("--refine", type=int, default=2, metavar="N",
-                   help="bisection rounds per working-range boundary (default 2; 0: none)")
-    p.add_argument("--joint-cap", type=int, default=48, metavar="N",
-                   help="most joint-grid settings of the causal features (default 48; 0: none)")
+                   help="exhaustive: bisection rounds per working-range boundary (default 2)")
+    p.add_argument("--joint-cap", type=int, default=None, metavar="N",
+                   help="most joint-grid settings of the causal features (default 48 for "
+                   "exhaustive, 0 for sequential)")
+    p.add_argument("--active-budget", type=int, default=200, metavar="N",
+                   help="rollouts of joint edits near the success model's boundary (default "
+                   "200; 0: none, and then the working-range rule stays the default)")
     p.add_argument("--seed", type=int, default=0,
                    help="seed of the permutation test and the joint-grid sample (default 0)")
     p.add_argument("--out", required=True, metavar="MODEL_JSON", help="model file to write")

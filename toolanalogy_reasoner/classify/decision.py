@@ -15,7 +15,11 @@ Values come as estimate types:
 
 :class:`WorkingRangeRule` is the paper's rule: an object is suitable when every causal value
 that can be checked lies inside its working range. Its margin (the ranking score) is the
-smallest distance of a checked value to a tested end of its range, in range widths.
+smallest distance of a checked value to a tested end of its range, in range widths. The
+learned alternative, :class:`~toolanalogy_reasoner.classify.success_model.SuccessModelRule`,
+predicts the probability of success from the same values;
+:func:`~toolanalogy_reasoner.classify.success_model.model_rule` gives the rule a model file
+names as its default.
 """
 
 from __future__ import annotations
@@ -45,9 +49,17 @@ __all__ = [
 # ----------------------------------------------------------------------------- estimates
 @dataclasses.dataclass(frozen=True)
 class Measured:
-    """A value known as measured [feature unit]."""
+    """A value known as measured [feature unit].
+
+    Attributes:
+        value: The value.
+        std: Its standard deviation [feature unit] when the measurement has one (0: exact).
+            The working-range rule ignores it; the success model averages over it. The
+            Chamfer fit gives none today, so its values come with 0.
+    """
 
     value: float
+    std: float = 0.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -102,9 +114,14 @@ class Decision:
         unchecked: Features of the rule that could not be checked (no value, or a lower bound
             below the range's low end).
         deciding_feature: The feature that decided (None when nothing was checked).
-        margin: Smallest signed distance of a checked value to its range's nearest tested end,
-            in range widths (negative outside; ``inf`` when nothing was checked).
+        margin: The rule's ranking score, higher is better, negative when rejected. The
+            working-range rule: the smallest signed distance of a checked value to its range's
+            nearest tested end, in range widths (``inf`` when nothing was checked); the success
+            model: the predicted probability of success minus its threshold.
         explanation: One line naming the deciding feature.
+        probability: The predicted probability of success (rules that predict one).
+        in_support: Whether the values lie inside the training data's support (rules that
+            test it; False means the rule abstained and rejected).
     """
 
     suitable: bool
@@ -114,6 +131,8 @@ class Decision:
     deciding_feature: str | None
     margin: float
     explanation: str
+    probability: float | None = None
+    in_support: bool | None = None
 
 
 class DecisionRule(Protocol):

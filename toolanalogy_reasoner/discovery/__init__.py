@@ -2,6 +2,10 @@
 
 * :mod:`~toolanalogy_reasoner.discovery.stats`: a seed-stratified permutation test per
   feature, with effect size and p-value (:func:`causal_test`, :func:`discover`).
+* :mod:`~toolanalogy_reasoner.discovery.sequential`: the truncated SPRT that stops an edit's
+  seeds once its verdict is clear (:class:`SequentialTest`), with its exact error rates.
+* :mod:`~toolanalogy_reasoner.discovery.bisection`: bisection for a working range's ends
+  (:class:`EndSearch`, :func:`bisect_end`).
 * :mod:`~toolanalogy_reasoner.discovery.ranges`: working ranges and boundary tools
   (:func:`working_range`), and the capped joint grid over causal features
   (:func:`joint_grid`).
@@ -11,6 +15,7 @@
   (:func:`plot_sensitivity`; imports matplotlib on first use).
 """
 
+from toolanalogy_reasoner.discovery.bisection import EndSearch, bisect_end
 from toolanalogy_reasoner.discovery.model_file import (
     KINDS,
     SCHEMA_VERSION,
@@ -23,6 +28,7 @@ from toolanalogy_reasoner.discovery.model_file import (
     write_model,
 )
 from toolanalogy_reasoner.discovery.ranges import JointGrid, WorkingRange, joint_grid, working_range
+from toolanalogy_reasoner.discovery.sequential import OperatingCharacteristic, SequentialTest
 from toolanalogy_reasoner.discovery.stats import (
     CORRECTIONS,
     TEST_NAME,
@@ -50,12 +56,16 @@ __all__ = [
     "CausalModel",
     "CausalTest",
     "DiscoveryError",
+    "EndSearch",
     "FeatureRecord",
     "JointGrid",
     "ModelFileError",
     "ModelTaskMismatchError",
+    "OperatingCharacteristic",
+    "SequentialTest",
     "SuccessCurve",
     "WorkingRange",
+    "bisect_end",
     "causal_test",
     "discover",
     "feature_record",

@@ -20,6 +20,7 @@ from toolanalogy_reasoner.discovery import (
 )
 from toolanalogy_reasoner.editing import Feature
 from toolanalogy_reasoner.pipeline.run_state import Discovery, JointRun, Runner
+from toolanalogy_reasoner.pipeline.sequential_discovery import SequentialRun
 from toolanalogy_reasoner.suggest import Suggestion
 from toolanalogy_reasoner.tasks import lookup_task
 
@@ -28,9 +29,11 @@ __all__ = ["build_model"]
 
 def build_model(task: str, source: Tool, suggestion: Suggestion, cfs: CounterfactualSet,
                 found: Discovery, refined: Sequence[Counterfactual], joint: JointRun,
-                timings: Mapping[str, float]) -> CausalModel:
+                timings: Mapping[str, float], searched: SequentialRun | None = None
+                ) -> CausalModel:
     """The :class:`~toolanalogy_reasoner.discovery.CausalModel` of a training run: one record
-    per feature (with its boundary tools named) and the run's metadata."""
+    per feature (with its boundary tools named) and the run's metadata (``searched``: what the
+    sequential search did; None for the exhaustive procedure)."""
     records = [_record(name, found, cfs, source) for name in found.data]
     joint_json: dict[str, Any] | None = None
     if joint.grid is not None:
@@ -40,10 +43,11 @@ def build_model(task: str, source: Tool, suggestion: Suggestion, cfs: Counterfac
                       "cap": joint.cap, "n_infeasible": joint.n_infeasible,
                       **_joint_table(joint.counterfactuals, found.runner, found.ranges,
                                      found.table, found.threshold)}
+    meta = _meta(task, source, suggestion, cfs, found, refined, joint, joint_json, timings)
+    meta["procedure"] = {"name": "exhaustive"} if searched is None else {
+        "name": "sequential", "test": dataclasses.asdict(searched.test), **searched.to_json()}
     return CausalModel(task=task, source_tool=source.name, suggester=suggestion.suggester,
-                       features=tuple(records),
-                       meta=_meta(task, source, suggestion, cfs, found, refined, joint,
-                                  joint_json, timings))
+                       features=tuple(records), meta=meta)
 
 
 def _record(name: str, found: Discovery, cfs: CounterfactualSet, source: Tool) -> FeatureRecord:
@@ -56,7 +60,8 @@ def _record(name: str, found: Discovery, cfs: CounterfactualSet, source: Tool) -
              "alpha": test.alpha, "max_drop": test.max_drop, "max_rise": test.max_rise,
              "source_success_rate": test.source_rate,
              "suggested_as": cfs.feature(name).suggested_as,
-             "refined_sliders": sorted(c.slider for c in d.points if c.role == "refine")}
+             "refined_sliders": sorted(c.slider for c in d.points
+                                       if c.role in ("refine", "bisect"))}
     rec = feature_record(curve, test, wrange, extra=extra)
     if not rec.boundary_tools:
         return rec

@@ -27,7 +27,7 @@ from toolanalogy_reasoner.discovery import (
     working_range,
 )
 from toolanalogy_reasoner.editing import Feature
-from toolanalogy_reasoner.sweeps import Executor, ResultStore, grid, run_sweep
+from toolanalogy_reasoner.sweeps import Executor, Job, ResultStore, run_sweep
 
 __all__ = ["Discovery", "FeatureData", "JointRun", "Runner"]
 
@@ -45,12 +45,22 @@ class Runner:
         self.seconds = 0.0
 
     def run(self, tools: Iterable[Tool]) -> None:
-        """Simulate every tool not yet known on every seed (the store skips finished ones)."""
-        todo = {t.content_hash: t for t in tools if t.content_hash not in self.outcomes}
+        """Simulate every tool on every seed (seeds already known or stored are skipped)."""
+        self.run_seeds((t, self.seeds) for t in tools)
+
+    def run_seeds(self, requests: Iterable[tuple[Tool, Sequence[int]]]) -> None:
+        """Simulate each tool on the given seeds, every request in one sweep (one pool for all
+        the features' edits); seeds already known are skipped."""
+        todo: dict[tuple[str, int], tuple[Tool, int]] = {}
+        for tool, seeds in requests:
+            known = self.outcomes.get(tool.content_hash, {})
+            for seed in seeds:
+                if int(seed) not in known:
+                    todo[(tool.content_hash, int(seed))] = (tool, int(seed))
         if not todo:
             return
         start = time.perf_counter()
-        jobs = grid([self.env_id], list(todo.values()), seeds=self.seeds)
+        jobs = [Job(self.env_id, tool, None, seed) for tool, seed in todo.values()]
         result = run_sweep(jobs, self.store, self.executor, rollout_fn=self.rollout_fn,
                            code_version=self.code_version, progress=self.progress)
         for row in result.rows:

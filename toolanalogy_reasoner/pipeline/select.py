@@ -39,6 +39,7 @@ from toolanalogy_reasoner.classify.decision import (
     second_opinion,
     second_opinion_skipped,
 )
+from toolanalogy_reasoner.classify.success_model import model_rule
 from toolanalogy_reasoner.classify.vlm_boundary import VLMBoundaryClassifier
 from toolanalogy_reasoner.discovery import CausalModel
 from toolanalogy_reasoner.editing import edit, feature_table
@@ -109,10 +110,11 @@ def default_fit_config(task: str) -> FitConfig:
 
 
 def classifier_for(model: CausalModel, config: FitConfig | None = None) -> ChamferClassifier:
-    """The Chamfer classifier of a model, with the task's fit settings unless given."""
+    """The Chamfer classifier of a model, with the task's fit settings unless given, deciding
+    with the rule the model file names as its default (:func:`model_rule`)."""
     source = make_tool(model.source_tool)
     config = default_fit_config(model.task) if config is None else config
-    return ChamferClassifier.from_model(model, source, config=config)
+    return ChamferClassifier.from_model(model, source, config=config, rule=model_rule(model))
 
 
 def classify_points(

@@ -10,6 +10,7 @@ plot. The model's contents are assembled in :mod:`.model_build`.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import pathlib
 import time
 from collections.abc import Callable, Sequence
@@ -19,6 +20,7 @@ import numpy as np
 
 from toolanalogy_envs import make_tool
 from toolanalogy_envs.tool import Tool
+from toolanalogy_reasoner.classify.success_model import SuccessModel
 from toolanalogy_reasoner.counterfactuals import (
     Counterfactual,
     CounterfactualSet,
@@ -27,6 +29,7 @@ from toolanalogy_reasoner.counterfactuals import (
 )
 from toolanalogy_reasoner.discovery import (
     JointGrid,
+    SequentialTest,
     WorkingRange,
     joint_grid,
     plot_sensitivity,
@@ -34,22 +37,46 @@ from toolanalogy_reasoner.discovery import (
 )
 from toolanalogy_reasoner.errors import PipelineError, ReasonerError
 from toolanalogy_reasoner.ground_truth import DEFAULT_STORE
+from toolanalogy_reasoner.pipeline.active import (
+    DEFAULT_ACTIVE_BUDGET,
+    ActiveRun,
+    fit_success_model,
+    model_inputs,
+    sample_actively,
+)
 from toolanalogy_reasoner.pipeline.model_build import build_model
 from toolanalogy_reasoner.pipeline.models import plot_path_for
 from toolanalogy_reasoner.pipeline.results import TrainResult
 from toolanalogy_reasoner.pipeline.run_state import Discovery, FeatureData, JointRun, Runner
+from toolanalogy_reasoner.pipeline.sequential_discovery import (
+    DEFAULT_RESOLUTION,
+    SequentialRun,
+    discover_sequentially,
+)
 from toolanalogy_reasoner.suggest import FeatureSuggester, Suggestion, make_suggester
 from toolanalogy_reasoner.sweeps import Executor, ResultStore, executor_for
 from toolanalogy_reasoner.sweeps.code_version import task_code_version
 from toolanalogy_reasoner.tasks import lookup_task
 
-__all__ = ["DEFAULT_JOINT_CAP", "DEFAULT_REFINE_STEPS", "train"]
+__all__ = ["DEFAULT_JOINT_CAP", "DEFAULT_PROCEDURE", "DEFAULT_REFINE_STEPS", "PROCEDURES",
+           "train"]
 
-DEFAULT_REFINE_STEPS = 2  # bisection steps per working-range boundary of a causal feature
-DEFAULT_JOINT_CAP = 48  # most joint-grid settings simulated
+PROCEDURES = ("sequential", "exhaustive")
+DEFAULT_PROCEDURE = "sequential"  # bisected range ends with sequential seeds (one pool)
+DEFAULT_REFINE_STEPS = 2  # exhaustive: bisection steps per working-range boundary
+DEFAULT_JOINT_CAP = 48  # exhaustive: most joint-grid settings simulated
 _JOINT_OVERSAMPLE = 4  # joint-grid design rows drawn per setting kept (infeasible ones skipped)
 
 Say = Callable[[str], None]
+
+
+@dataclasses.dataclass(frozen=True)
+class Learned:
+    """The success model of a run, the evidence naming the default rule, the active run."""
+
+    model: SuccessModel
+    decision: dict[str, Any]
+    active: ActiveRun | None
 
 
 def _bisections(data: FeatureData, rng_: WorkingRange | None) -> list[float]:
@@ -90,10 +117,14 @@ def train(
     workers: int | None = None,
     n_values: int = 10,
     refine_steps: int = DEFAULT_REFINE_STEPS,
-    joint_cap: int = DEFAULT_JOINT_CAP,
+    joint_cap: int | None = None,
     seed: int = 0,
     alpha: float = 0.05,
     threshold: float = 0.5,
+    procedure: str = DEFAULT_PROCEDURE,
+    active_budget: int = DEFAULT_ACTIVE_BUDGET,
+    batch: int = 3,
+    resolution: float = DEFAULT_RESOLUTION,
     progress: bool = True,
     log: Say | None = None,
     rollout_fn: Callable[..., Any] | None = None,
@@ -156,35 +187,51 @@ def train(
     started = time.perf_counter()
     timings: dict[str, float] = {}
     spec = lookup_task(task)
-    _check_counts(seeds=seeds, joint_cap=joint_cap, refine_steps=refine_steps)
+    if procedure not in PROCEDURES:
+        raise PipelineError(f"unknown discovery procedure {procedure!r}; use one of "
+                            f"{', '.join(PROCEDURES)}")
+    sequential = procedure == "sequential"
+    if joint_cap is None:
+        joint_cap = 0 if sequential else DEFAULT_JOINT_CAP
+    _check_counts(seeds=seeds, joint_cap=joint_cap, refine_steps=refine_steps, batch=batch,
+                  active_budget=active_budget)
+    test = SequentialTest(threshold=threshold, batch=batch, max_seeds=seeds) if sequential \
+        else None
     suggester_obj = make_suggester(suggester) if isinstance(suggester, str) else suggester
     source, suggestion, cfs = _suggest_and_edit(spec.name, suggester_obj, n_values, timings,
-                                                say)
+                                                say, ends_only=sequential)
     store = DEFAULT_STORE if store is None else store
     if not hasattr(store, "done_keys"):
         pathlib.Path(store).expanduser().parent.mkdir(parents=True, exist_ok=True)
     code_version = task_code_version(spec.name) if rollout_fn is None else None
+    searched: SequentialRun | None = None
     with contextlib.ExitStack() as stack:
         if executor is None:
             executor = stack.enter_context(executor_for(workers))
         runner = Runner(spec.env_id, range(seeds), store, executor, rollout_fn, code_version,
                         progress)
-        runner.run(cfs.tools())
-        timings["sweep"] = runner.seconds
-        say(f"sweep: {len(cfs.tools())} tools x {seeds} seeds ({runner.n_run} run, "
-            f"{runner.n_skipped} from the store) in {runner.seconds:.1f} s")
         found = Discovery(runner, source, cfs, alpha=alpha, threshold=threshold, seed=seed)
-        found.analyse()
-        timings["discovery"] = found.seconds
-        refined = _refine(found, refine_steps, timings, say)
+        if sequential:
+            assert test is not None
+            searched = discover_sequentially(found, test=test, resolution=resolution, say=say)
+            refined = [c for d in found.data.values() for c in d.points if c.role == "bisect"]
+            timings["sweep"], timings["refine"] = runner.seconds, 0.0
+        else:
+            runner.run(cfs.tools())
+            timings["sweep"] = runner.seconds
+            say(f"sweep: {len(cfs.tools())} tools x {seeds} seeds ({runner.n_run} run, "
+                f"{runner.n_skipped} from the store) in {runner.seconds:.1f} s")
+            found.analyse()
+            refined = _refine(found, refine_steps, timings, say)
         joint = _joint(found, joint_cap, timings, say)
+        learned = _learn(found, joint, active_budget, seed, timings, say)
     timings["discovery"] = found.seconds
     return _finish(spec.name, source, suggestion, cfs, found, refined, joint, timings, out,
-                   started, say)
+                   started, say, searched, learned)
 
 
 def _check_counts(**counts: int) -> None:
-    lows = {"seeds": 2, "joint_cap": 0, "refine_steps": 0}
+    lows = {"seeds": 2, "joint_cap": 0, "refine_steps": 0, "batch": 1, "active_budget": 0}
     why = {"seeds": " (the causal test compares seeds)"}
     for name, value in counts.items():
         if isinstance(value, bool) or not isinstance(value, int) or value < lows[name]:
@@ -193,16 +240,18 @@ def _check_counts(**counts: int) -> None:
 
 
 def _suggest_and_edit(task: str, suggester: FeatureSuggester, n_values: int,
-                      timings: dict[str, float], say: Say
+                      timings: dict[str, float], say: Say, *, ends_only: bool = False
                       ) -> tuple[Tool, Suggestion, CounterfactualSet]:
-    """Stages 1 and 2: the suggested features and their one-at-a-time edits."""
+    """Stages 1 and 2: the suggested features and their one-at-a-time edits (``n_values`` per
+    feature, or only the edit scale's two ends for the sequential search)."""
     t0 = time.perf_counter()
     source = make_tool(lookup_task(task).source_tool)
     suggestion = suggester.suggest(task, source)
     timings["suggest"] = time.perf_counter() - t0
     say(f"suggest ({suggestion.suggester}): {', '.join(suggestion.final)}")
     t0 = time.perf_counter()
-    cfs = generate_counterfactuals(source, suggestion, n_values=n_values)
+    cfs = generate_counterfactuals(source, suggestion, n_values=n_values,
+                                   sliders=(-1.0, 1.0) if ends_only else None)
     timings["counterfactuals"] = time.perf_counter() - t0
     say(f"counterfactuals: {cfs.n_tools} tools over {len(cfs.features)} features; "
         f"uneditable {len(cfs.uneditable)}/{cfs.n_suggested} ({cfs.uneditable_rate:.0%})")
@@ -273,14 +322,44 @@ def _joint(found: Discovery, cap: int, timings: dict[str, float], say: Say) -> J
     return JointRun(tuple(joint), grid_, cap, n_refused)
 
 
+def _learn(found: Discovery, joint: JointRun, budget: int, seed: int,
+           timings: dict[str, float], say: Say) -> Learned | None:
+    """Stage 7: active sampling near the boundary, then the success model and the evidence
+    that names the default decision rule (None without a causal feature)."""
+    inputs = model_inputs(found)
+    if not inputs:
+        return None
+    t0 = time.perf_counter()
+    active = sample_actively(found, inputs, budget, seed=seed, joint=joint.counterfactuals,
+                             say=say) if budget else None
+    timings["active"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    extra = [*joint.counterfactuals, *(active.counterfactuals if active else ())]
+    model, decision = fit_success_model(found, inputs, extra, seed=seed)
+    timings["success_model"] = time.perf_counter() - t0
+    say(f"success model on {len(model.y)} rollouts; default rule {decision['default']} "
+        f"({decision['why']})")
+    return Learned(model, decision, active)
+
+
 def _finish(task: str, source: Tool, suggestion: Suggestion, cfs: CounterfactualSet,
             found: Discovery, refined: Sequence[Counterfactual], joint: JointRun,
             timings: dict[str, float], out: str | pathlib.Path | None, started: float,
-            say: Say) -> TrainResult:
+            say: Say, searched: SequentialRun | None = None,
+            learned: Learned | None = None) -> TrainResult:
     """Stage 7: build the model, write it with its plot, and report the timings."""
     t0 = time.perf_counter()
     timings["total"] = time.perf_counter() - started  # updated once the files are written
-    model = build_model(task, source, suggestion, cfs, found, refined, joint, timings)
+    model = build_model(task, source, suggestion, cfs, found, refined, joint, timings,
+                        searched)
+    if learned is not None:
+        model.meta["success_model"] = learned.model.to_json()
+        model.meta["decision"] = learned.decision
+        if learned.active is not None:
+            model.meta["active_sampling"] = {
+                "rollouts": len(learned.active.counterfactuals),
+                "rounds": learned.active.rounds, "refused": learned.active.refused,
+                "seconds": learned.active.seconds}
     model_path = plot_path = None
     if out is not None:
         path = pathlib.Path(out)
