@@ -331,7 +331,12 @@ def test_quick_bench_results_json_is_sane(quick_run):
     _code, out = quick_run
     results = json.loads((out / "results.json").read_text())
     assert list(results) == ["reach"]
-    rows = results["reach"]
+    rows = dict(results["reach"])
+    ablation = rows.pop("ablation")  # issue 10's format: the default rule's accuracies
+    assert set(ablation) >= {"ceiling", "measured", "inferred"}
+    assert all(ablation[k] is None or 0.0 <= ablation[k] <= 1.0
+               for k in ("ceiling", "measured", "inferred"))
+    assert ablation["measured"] <= ablation["ceiling"] + 1e-9
     assert {"ours", "gt_object", "magic", "vlm_rgb"} <= set(rows)
     for key, row in rows.items():
         assert {"top_n_accuracy", "std", "status", "seconds", "label"} <= set(row), key

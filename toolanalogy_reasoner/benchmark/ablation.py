@@ -47,7 +47,7 @@ from toolanalogy_reasoner.sweeps import Executor, SweepResult, grid, run_sweep, 
 from toolanalogy_reasoner.tasks import lookup_task
 
 __all__ = ["ablation_accuracy", "ablation_summary", "by_influence", "generated_objects",
-           "run_ablation"]
+           "learning_curve", "results_entry", "rule_accuracy", "run_ablation"]
 
 
 def _slider_bounds(rec: FeatureRecord) -> tuple[float, float]:
@@ -170,6 +170,113 @@ def ablation_accuracy(reports: Sequence[Mapping[str, Any]], labels: Sequence[flo
     if out and reports and all(v is not None for v in verdicts):
         out[-1]["agrees_with_selector"] = int(np.sum(np.array(verdicts, dtype=bool) == pred))
     return out
+
+
+def _agreement(pred: np.ndarray, rates: np.ndarray) -> tuple[float | None, float | None]:
+    """Accuracy per rollout of verdicts ``pred`` (n,) against success rates ``rates`` (n,),
+    and its standard error over objects."""
+    if len(rates) == 0:
+        return None, None
+    agree = np.where(pred, rates, 1.0 - rates)
+    return float(agree.mean()), float(agree.std() / math.sqrt(len(agree)))
+
+
+def rule_accuracy(reports: Sequence[Mapping[str, Any]], labels: Sequence[float],
+                  model: CausalModel) -> dict[str, Any]:
+    """Accuracy per rollout of each decision rule with every causal feature.
+
+    Args:
+        reports: Per object ``inferred`` values (and optionally ``unchecked``, ``mass``), as
+            for :func:`ablation_accuracy`.
+        labels: Per object, its simulated success rate.
+        model: The causal model (its working ranges, and its success model if it has one).
+
+    Returns:
+        ``{"default": rule name, "working-range": {accuracy, stderr, predicted_suitable},
+        "success-model": {..., "abstained": objects outside the support}}`` (no
+        ``"success-model"`` entry for a model file without one).
+    """
+    from toolanalogy_reasoner.classify.success_model import default_rule, model_rule
+
+    rates = np.asarray(labels, dtype=float)
+    values = [_estimates(r, model) for r in reports]
+    ranges = WorkingRangeRule({f.name: _feature_range(f) for f in by_influence(model)})
+    out: dict[str, Any] = {"default": default_rule(model)}
+    rules: dict[str, Any] = {"working-range": ranges}
+    if model.meta.get("success_model") is not None:
+        rules["success-model"] = model_rule(model, "success-model")
+    for name, rule in rules.items():
+        decisions = [rule.decide(v) for v in values]
+        pred = np.array([d.suitable for d in decisions], dtype=bool)
+        acc, err = _agreement(pred, rates)
+        out[name] = {"accuracy": acc, "stderr": err, "n": int(len(rates)),
+                     "predicted_suitable": int(pred.sum())}
+        if name == "success-model":
+            out[name]["abstained"] = int(sum(d.in_support is False for d in decisions))
+    return out
+
+
+def learning_curve(objects: Sequence[Mapping[str, Any]], model: CausalModel, *,
+                   points: int = 8) -> list[dict[str, Any]]:
+    """Accuracy of the success model against the training rollouts it had, on fixed objects.
+
+    The model file keeps its training rollouts in the order they were made (discovery's
+    edits first, then the joint grid and the active samples), so the model that existed after
+    the first ``n`` of them can be refitted exactly (the final penalty kept). It is scored on
+    the objects' measured values; nothing is fitted to them.
+
+    Args:
+        objects: Generated objects with ``measured`` values and ``outcomes`` (as
+            :func:`run_ablation` records them).
+        model: A causal model with a ``success_model`` section.
+        points: Checkpoints between the end of discovery and all rollouts.
+
+    Returns:
+        ``[{"rollouts", "joint_rollouts", "accuracy", "stderr", "abstained"}]``, ascending.
+    """
+    from toolanalogy_reasoner.classify.decision import Measured
+    from toolanalogy_reasoner.classify.success_model import SuccessModel, SuccessModelRule
+
+    section = model.meta.get("success_model")
+    known = [o for o in objects if o.get("measured") is not None]
+    if section is None or not known:
+        return []
+    full = SuccessModel.from_json(section)
+    roles = np.asarray(full.roles)
+    first_joint = int(np.argmax(np.isin(roles, ("joint", "active")))) if np.isin(
+        roles, ("joint", "active")).any() else len(roles)
+    sizes = sorted({int(round(v)) for v in np.linspace(first_joint, len(roles), points + 1)
+                    if v >= 1})
+    rates = np.array([float(np.mean(o["outcomes"])) for o in known])
+    curve = []
+    for n in sizes:
+        y = full.y[:n]
+        part = SuccessModel(full.inputs, full.x[:n], y, kind=full.kind, penalty=full.penalty,
+                            seed=full.seed, roles=full.roles[:n])
+        rule = SuccessModelRule(part)
+        decisions = [rule.decide({i.name: Measured(float(o["measured"][i.name]))
+                                  for i in full.inputs if i.name in o["measured"]})
+                     for o in known]
+        pred = np.array([d.suitable for d in decisions], dtype=bool)
+        acc, err = _agreement(pred, rates)
+        curve.append({"rollouts": n, "joint_rollouts": int(max(n - first_joint, 0)),
+                      "accuracy": acc, "stderr": err,
+                      "abstained": int(sum(d.in_support is False for d in decisions))})
+    return curve
+
+
+def results_entry(ab: Mapping[str, Any]) -> dict[str, float | None]:
+    """``results.json[task]["ablation"]``: accuracies in [0, 1] of the default rule with every
+    causal feature: ``ceiling`` (seed noise), ``measured`` (exact feature values, every
+    generated object) and ``inferred`` (Ours from pixels, the observed objects; None when
+    none were observed)."""
+    rules = ab.get("rules") or {}
+    inferred = ab.get("rules_inferred") or {}
+    default = rules.get("default", "working-range")
+    return {"ceiling": ab.get("ceiling"),
+            "measured": (rules.get(default) or {}).get("accuracy"),
+            "inferred": (inferred.get(default) or {}).get("accuracy"),
+            "rule": default}
 
 
 def _file_digest(paths: Sequence[pathlib.Path]) -> str:
@@ -374,7 +481,11 @@ def ablation_summary(objects: Sequence[Mapping[str, Any]], model: CausalModel) -
            "accuracy_by_k_measured": ablation_accuracy(
                as_measured(known), rates(known), model) if known else [],
            "accuracy_by_k_measured_observed": ablation_accuracy(
-               as_measured(known_obs), rates(known_obs), model) if known_obs else []}
+               as_measured(known_obs), rates(known_obs), model) if known_obs else [],
+           "rules": rule_accuracy(as_measured(known), rates(known), model) if known else {},
+           "rules_inferred": rule_accuracy(observed, rates(observed), model) if observed
+           else {},
+           "learning_curve": learning_curve(known, model)}
     out["seed_disagreement"] = None if out["seed_agreement"] is None else \
         1.0 - out["seed_agreement"]
     return out

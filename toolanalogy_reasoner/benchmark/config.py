@@ -57,6 +57,10 @@ class BenchConfig:
             interactions, the working ranges the classifier checks come before it, so the
             benchmark's numbers do not depend on it and it would add about 480 rollouts per
             task. Rollouts a default ``toolanalogy train`` stored are reused either way.
+        procedure: Discovery procedure of the training (``"sequential"`` or
+            ``"exhaustive"``; default :func:`~toolanalogy_reasoner.pipeline.train`'s).
+        active_budget: Active-sampling rollouts of the training (the success model's joint
+            edits; default :func:`~toolanalogy_reasoner.pipeline.train`'s).
         generated: Generated objects per task for the ablation (the paper: 1000; 0 skips it).
         generated_by_task: Per-task overrides of ``generated`` (``{"scoop": 200}``).
         generated_seeds: Rollouts per generated object (>= 2, for the seed disagreement; the
@@ -87,6 +91,9 @@ class BenchConfig:
     refine_steps: int = dataclasses.field(
         default_factory=lambda: int(_train_default("refine_steps")))
     joint_cap: int = 0
+    procedure: str = dataclasses.field(default_factory=lambda: str(_train_default("procedure")))
+    active_budget: int = dataclasses.field(
+        default_factory=lambda: int(_train_default("active_budget")))
     generated: int = 1000
     generated_by_task: Mapping[str, int] = dataclasses.field(default_factory=dict)
     generated_seeds: int = 2
@@ -111,7 +118,8 @@ class BenchConfig:
             raise BenchError(f"unknown method(s) {bad}; valid: {', '.join(METHOD_NAMES)}")
         object.__setattr__(self, "methods", tuple(dict.fromkeys(self.methods)))
         for name, low in (("seeds", 1), ("gt_seeds", 1), ("train_seeds", 2), ("n_values", 2),
-                          ("refine_steps", 0), ("joint_cap", 0), ("generated", 0),
+                          ("refine_steps", 0), ("joint_cap", 0), ("active_budget", 0),
+                          ("generated", 0),
                           ("generated_seeds", 2), ("generated_observed", 0)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < low:
@@ -147,7 +155,8 @@ class BenchConfig:
 #: are the fewest with which the causal test can reach significance after the Holm correction
 #: over six or seven features (three seeds give p >= 0.008 on a clean step).
 QUICK = {"seeds": 2, "gt_seeds": 3, "train_seeds": 4, "n_values": 4, "refine_steps": 0,
-         "joint_cap": 0, "generated": 6, "generated_seeds": 2, "generated_observed": 6}
+         "joint_cap": 0, "active_budget": 20, "generated": 6, "generated_seeds": 2,
+         "generated_observed": 6}
 
 
 def quick_config(**overrides: Any) -> BenchConfig:

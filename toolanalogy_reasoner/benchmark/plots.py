@@ -16,9 +16,10 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 from matplotlib.ticker import FuncFormatter
 
+from toolanalogy_reasoner.benchmark.report import method_rows
 from toolanalogy_reasoner.benchmark.rows import STATUS_OK
 
-__all__ = ["plot_ablation", "plot_sensitivity_bars", "plot_timing"]
+__all__ = ["plot_ablation", "plot_learning_curve", "plot_sensitivity_bars", "plot_timing"]
 
 
 def _figure(width: float, height: float) -> Figure:
@@ -128,10 +129,47 @@ def plot_ablation(details: Mapping[str, Any], path: pathlib.Path) -> pathlib.Pat
     return path
 
 
+def plot_learning_curve(details: Mapping[str, Any], path: pathlib.Path) -> pathlib.Path | None:
+    """Per task, the success model's accuracy on the generated objects (measured values)
+    against the training rollouts it had, with the working-range rule and the ceiling."""
+    tasks = {t: info["ablation"] for t, info in details["tasks"].items()
+             if (info.get("ablation") or {}).get("learning_curve")}
+    if not tasks:
+        return None
+    fig = _figure(max(3.6 * len(tasks), 5.0), 3.6)
+    axes = fig.subplots(1, len(tasks), squeeze=False)[0]
+    for ax, (task, ab) in zip(axes, tasks.items(), strict=True):
+        curve = ab["learning_curve"]
+        n = [c["rollouts"] for c in curve]
+        acc = np.array([c["accuracy"] for c in curve], dtype=float)
+        err = np.array([c["stderr"] or 0.0 for c in curve], dtype=float)
+        ax.plot(n, acc, "o-", color=_CAUSAL, lw=1.4, ms=3.5, label="success model")
+        ax.fill_between(n, acc - err, acc + err, color=_CAUSAL, alpha=0.15, lw=0)
+        ranges = (ab.get("rules") or {}).get("working-range") or {}
+        if ranges.get("accuracy") is not None:
+            ax.axhline(ranges["accuracy"], color=_NON_CAUSAL, lw=1.4,
+                       label=f"working ranges {100 * ranges['accuracy']:.1f} %")
+        if ab.get("ceiling") is not None:
+            ax.axhline(ab["ceiling"], color="0.2", ls="--", lw=1.2,
+                       label=f"ceiling {100 * ab['ceiling']:.1f} %")
+        ax.set_xlabel("training rollouts (discovery, then active samples)", fontsize=7)
+        ax.set_ylabel("accuracy per rollout (measured values)", fontsize=7)
+        ax.set_title(f"{task}: {ab['n_objects']} generated objects", fontsize=9)
+        ax.set_ylim(0.4, 1.02)
+        ax.tick_params(labelsize=7)
+        ax.legend(fontsize=6, loc="lower right", frameon=False)
+    fig.suptitle("Success model accuracy against the rollouts it was trained on\n(first point: "
+                 "discovery's one-at-a-time edits only; band: standard error over objects)",
+                 fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, format="png")
+    return path
+
+
 def plot_timing(results: Mapping[str, Any], path: pathlib.Path) -> pathlib.Path | None:
     """Classification time per object for each method that ran, per task (log scale)."""
-    keys = list(dict.fromkeys(k for rows in results.values() for k, r in rows.items()
-                              if r["status"] == STATUS_OK))
+    keys = list(dict.fromkeys(k for rows in results.values()
+                              for k, r in method_rows(rows).items() if r["status"] == STATUS_OK))
     if not keys:
         return None
     tasks = list(results)

@@ -10,7 +10,16 @@ from typing import Any
 
 from toolanalogy_reasoner.benchmark.rows import STATUS_OK
 
-__all__ = ["METHOD_COLUMNS", "PAPER_TABLE", "cell", "checks", "results_markdown"]
+__all__ = ["METHOD_COLUMNS", "NON_METHOD_KEYS", "PAPER_TABLE", "cell", "checks", "method_rows",
+           "results_markdown"]
+
+#: Keys of ``results.json[task]`` that are not methods' rows (issue 10's results format).
+NON_METHOD_KEYS = ("ablation", "held_out")
+
+
+def method_rows(rows: Mapping[str, Any]) -> dict[str, Any]:
+    """A task's ``results.json`` entry without its non-method keys (:data:`NON_METHOD_KEYS`)."""
+    return {k: v for k, v in rows.items() if k not in NON_METHOD_KEYS}
 
 #: Table columns in the paper's order: (baseline name, our column title, the paper's title).
 METHOD_COLUMNS: tuple[tuple[str, str, str], ...] = (
@@ -73,7 +82,7 @@ def results_markdown(results: Results, details: Mapping[str, Any],
                      plots: Mapping[str, pathlib.Path | None]) -> str:
     """``results.md``: Table 1 with the paper's numbers, labels, reasons, checks and plots."""
     lines = [*_table(results, details), *_what_ran(results), "", "## Checks", ""]
-    lines += [f"- {task}: " + checks(rows) for task, rows in results.items()]
+    lines += [f"- {task}: " + checks(method_rows(rows)) for task, rows in results.items()]
     lines += [*_ground_truth(results, details), *_sensitivity(results, details),
               *_ablation(results, details), *_stages(results, details)]
     for name, path in plots.items():
@@ -111,7 +120,7 @@ def _table(results: Results, details: Mapping[str, Any]) -> list[str]:
 def _what_ran(results: Results) -> list[str]:
     lines = ["## What ran", ""]
     for task, rows in results.items():
-        for key, row in rows.items():
+        for key, row in method_rows(rows).items():
             what = row["label"] or key
             if row["status"] == STATUS_OK:
                 per_obj = row.get("seconds_per_object")

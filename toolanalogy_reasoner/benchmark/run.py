@@ -23,11 +23,16 @@ from toolanalogy_envs import make_tool
 from toolanalogy_envs.tool import Tool
 from toolanalogy_reasoner import pipeline
 from toolanalogy_reasoner.baselines import Baseline, make_baseline
-from toolanalogy_reasoner.benchmark.ablation import ablation_summary, run_ablation
+from toolanalogy_reasoner.benchmark.ablation import ablation_summary, results_entry, run_ablation
 from toolanalogy_reasoner.benchmark.config import TASKS, BenchConfig
 from toolanalogy_reasoner.benchmark.metrics import top_n_accuracy
 from toolanalogy_reasoner.benchmark.ours import OursMethod
-from toolanalogy_reasoner.benchmark.plots import plot_ablation, plot_sensitivity_bars, plot_timing
+from toolanalogy_reasoner.benchmark.plots import (
+    plot_ablation,
+    plot_learning_curve,
+    plot_sensitivity_bars,
+    plot_timing,
+)
 from toolanalogy_reasoner.benchmark.report import cell, results_markdown
 from toolanalogy_reasoner.benchmark.rows import MethodRow
 from toolanalogy_reasoner.benchmark.sensitivity import sensitivity
@@ -132,6 +137,8 @@ def _run_task(task: str, config: BenchConfig, out: pathlib.Path, store: str,
     info["stage_seconds"] = stage
     say(f"[{task}] done in {stage['total']:.0f} s: " + ", ".join(
         f"{k} {cell(v)}" for k, v in rows.items()))
+    if info.get("ablation"):
+        rows["ablation"] = results_entry(info["ablation"])
     return rows, info
 
 
@@ -146,6 +153,7 @@ def _train(task: str, config: BenchConfig, out: pathlib.Path, store: str, execut
                              out=out / "models" / f"{task}.json", store=config.store,
                              executor=executor, n_values=config.n_values,
                              refine_steps=config.refine_steps, joint_cap=config.joint_cap,
+                             procedure=config.procedure, active_budget=config.active_budget,
                              progress=progress,
                              log=lambda line: say(f"  train {task}: {line}"))
     stage["train"] = time.perf_counter() - t0
@@ -230,6 +238,7 @@ def _write_report(out: pathlib.Path, results: Mapping[str, Any],
                                                  allow_nan=False) + "\n")
     plots = {"sensitivity": plot_sensitivity_bars(details, out / "sensitivity.png"),
              "ablation": plot_ablation(details, out / "ablation.png"),
+             "learning_curve": plot_learning_curve(details, out / "learning_curve.png"),
              "timing": plot_timing(results, out / "timing.png")}
     path = out / "results.md"
     path.write_text(results_markdown(results, details, plots))
@@ -262,4 +271,6 @@ def write_report(out: str | os.PathLike[str]) -> pathlib.Path:
         model_path = out / "models" / f"{task}.json"
         if ab and ab.get("objects") and model_path.is_file():
             ab.update(ablation_summary(ab["objects"], read_model(model_path)))
+            if task in results:
+                results[task]["ablation"] = results_entry(ab)
     return _write_report(out, results, details)
