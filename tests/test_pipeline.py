@@ -233,6 +233,33 @@ def reach_training():
     return pipeline.train("reach", store=STORE, progress=False)
 
 
+class _TwoFeatures:
+    """A suggester that proposes two pull features only (keeps the physics check cheap)."""
+
+    def suggest(self, task, tool):
+        return Suggestion(task=task, source_tool="hockey_stick", suggester="test",
+                          candidates=(), final=("shaft_length", "blade_width"),
+                          edit_requests=())
+
+
+@pytest.mark.slow
+def test_sequential_discovery_on_real_rollouts_bisects_the_short_shaft_end(tmp_path):
+    """Real pull rollouts, two features, at most 4 seeds an edit: a too-short shaft fails (the
+    low end is closed and bisected), blade width changes nothing, and far fewer rollouts run
+    than the exhaustive grid's 2 x 10 edits x 4 seeds."""
+    result = pipeline.train("pull", suggester=_TwoFeatures(), seeds=4, batch=2,
+                            resolution=0.25, active_budget=0, store=tmp_path / "s.sqlite",
+                            workers=2, progress=False)
+    model = result.model
+    shaft, blade = model.feature("shaft_length"), model.feature("blade_width")
+    assert shaft.causal and not blade.causal
+    assert shaft.working_range[0] <= shaft.extra["source_value"] <= shaft.working_range[1]
+    low = model.meta["procedure"]["searches"]["shaft_length"]["low"]
+    assert not low["open"] and len(low["tested"]) >= 2  # the end failed, then halvings
+    assert -1.0 < shaft.boundary_tools["low"]["slider"] < 0.0
+    assert result.n_run < 2 * 10 * 4
+
+
 @pytest.mark.slow
 def test_pull_discovery_finds_shaft_length_angle_and_mass_causal_but_not_blade_width(
         pull_training):

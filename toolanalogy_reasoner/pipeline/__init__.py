@@ -3,11 +3,12 @@
 Three steps, each usable from Python and from the ``toolanalogy`` command line:
 
 :func:`train` (``toolanalogy train``)
-    suggest features -> make counterfactual tools -> run every (tool, seed) rollout through the
-    resumable sweep runner -> causal discovery (effect, p-value, working range, boundary tools
-    per feature) -> refine each causal working range's boundaries by bisection -> sample the
-    joint grid over the causal features (capped) and record its conditional success table ->
-    write ``model.json`` and the sensitivity plot next to it.
+    suggest features -> make counterfactual tools -> simulate them through the resumable sweep
+    runner (by default bisecting each working-range end, each edit's seeds stopped by a
+    sequential test, all features on one pool; or the exhaustive grid) -> causal discovery
+    (effect, p-value, working range, boundary tools per feature) -> active sampling near the
+    success model's boundary, the success model and the default decision rule -> write
+    ``model.json`` and the sensitivity plot next to it.
 
 :func:`select` (``toolanalogy select``)
     observe every library candidate of the task (one depth view, and a mass from the joint
@@ -35,7 +36,7 @@ Example::
 
     from toolanalogy_reasoner.pipeline import execute, select, train
 
-    trained = train("pull", out="pull.json")        # ~15 min fresh on 2 cores, seconds resumed
+    trained = train("pull", out="pull.json")        # minutes fresh on 2 cores, seconds resumed
     ranked = select("pull.json", task="pull")        # observe, weigh, classify, rank
     print(ranked.to_text())
     print(execute(ranked).chosen)                    # first candidate that works in the env

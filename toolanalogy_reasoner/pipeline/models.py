@@ -85,4 +85,12 @@ def model_summary(model: CausalModel) -> str:
         tail.append(f"joint grid: the working-range rule predicts {rule['agree']}/"
                     f"{rule['n_settings']} settings ({rule['false_accepts']} false accepts, "
                     f"{rule['false_rejects']} false rejects)")
+    procedure = (meta.get("procedure") or {}).get("name")
+    if procedure == "sequential":
+        seeds = meta["procedure"].get("seeds_per_edit") or {}
+        tail.append(f"sequential discovery: {seeds.get('edits')} edits, {seeds.get('total')} "
+                    f"edit rollouts in {meta['procedure'].get('rounds')} rounds on one pool")
+    decision = meta.get("decision") or {}
+    if decision:
+        tail.append(f"decision rule: {decision.get('default')} ({decision.get('why')})")
     return "\n".join([head, *lines, *tail])

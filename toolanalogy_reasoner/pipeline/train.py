@@ -1,9 +1,11 @@
 """Training: discover which features of a task's source tool cause success, and write the model.
 
 :func:`train` runs the stages in order: suggest features, edit the source tool along each
-(counterfactuals), run every (tool, seed) rollout through the resumable sweep runner, test each
-feature for a causal effect and find its working range, refine the ranges' ends by bisection,
-sample the joint grid of the causal features, and write ``model.json`` with its sensitivity
+(counterfactuals), simulate them through the resumable sweep runner (sequentially: bisected
+range ends with sequential seeds, :mod:`.sequential_discovery`; or exhaustively: a grid of
+edits on every seed, refined), test each feature for a causal effect and find its working
+range, optionally sample the joint grid, spend the active-sampling budget near the success
+model's boundary and fit it (:mod:`.active`), and write ``model.json`` with its sensitivity
 plot. The model's contents are assembled in :mod:`.model_build`.
 """
 
@@ -134,23 +136,30 @@ def train(
     Stages (each logged through ``log``):
 
     1. **Suggest** features (``suggester``: ``"offline"``, ``"vlm"`` or a suggester object).
-    2. **Counterfactuals**: ``n_values`` edits per feature
-       (:func:`~toolanalogy_reasoner.counterfactuals.generate_counterfactuals`).
-    3. **Sweep**: the source and every counterfactual on seeds ``0..seeds-1`` through
-       :func:`~toolanalogy_reasoner.sweeps.run_sweep` (resumable: finished rollouts come from
-       ``store``).
+    2. **Counterfactuals**: per feature the edit scale's two ends (sequential) or ``n_values``
+       edits (exhaustive; :func:`~toolanalogy_reasoner.counterfactuals.generate_counterfactuals`).
+    3. **Sweep** through :func:`~toolanalogy_reasoner.sweeps.run_sweep` (resumable: finished
+       rollouts come from ``store``). Sequential (the default): each side of every feature is
+       bisected from its end until the last working and the first failing slider are at most
+       ``resolution`` apart, each edit's seeds run in batches of ``batch`` and stop once the
+       truncated SPRT (:class:`~toolanalogy_reasoner.discovery.SequentialTest`, at most
+       ``seeds``) is sure of its verdict, and every round sends all features' batches to the
+       one executor. Exhaustive: the source and every edit on seeds ``0..seeds-1``.
     4. **Discovery**: a seed-stratified permutation test per feature with a Holm correction
        (:func:`~toolanalogy_reasoner.discovery.stats.discover`), then each causal feature's
        working range (:func:`~toolanalogy_reasoner.discovery.ranges.working_range`).
-    5. **Refinement**: ``refine_steps`` rounds of bisection between each end of a causal
-       working range and the first failing setting beyond it, so the range's ends (and the
-       boundary tools) are known to a quarter of a sweep step with the default 2 rounds.
-       The curves, tests and ranges are recomputed after every round.
-    6. **Joint grid** over the causal geometric and physical features, on their working
-       levels plus the first failing level beyond each end, capped at ``joint_cap`` settings
-       (:func:`~toolanalogy_reasoner.discovery.ranges.joint_grid`); its conditional success
-       table goes into the model.
-    7. **Write** ``out`` (``model.json``) and the sensitivity plot next to it
+    5. **Refinement** (exhaustive): ``refine_steps`` rounds of bisection between each end of a
+       causal working range and the first failing setting beyond it; the curves, tests and
+       ranges are recomputed after every round.
+    6. **Joint grid** over the causal features, on their working levels plus the first failing
+       level beyond each end, capped at ``joint_cap`` settings (default 48 exhaustive, 0
+       sequential; :func:`~toolanalogy_reasoner.discovery.ranges.joint_grid`); its
+       conditional success table goes into the model.
+    7. **Success model**: ``active_budget`` rollouts of joint edits near its boundary
+       (:func:`~toolanalogy_reasoner.pipeline.active.sample_actively`), then the model fitted
+       on every rollout of the run and the default decision rule chosen by cross-validation on
+       those rollouts (:func:`~toolanalogy_reasoner.pipeline.active.fit_success_model`).
+    8. **Write** ``out`` (``model.json``) and the sensitivity plot next to it
        (``<stem>_sensitivity.png``).
 
     The options stay separate keywords (no settings object) because the command line and the
@@ -159,18 +168,25 @@ def train(
     Args:
         task: ``"pull"``, ``"scoop"``, ``"reach"`` or their env ids.
         suggester: Suggester kind or object.
-        seeds: Rollouts per counterfactual (seeds 0..seeds-1).
+        seeds: Rollouts per counterfactual (seeds 0..seeds-1; sequential: the most per edit).
         out: Path of the model file; None writes nothing.
         store: Result store path or :class:`~toolanalogy_reasoner.sweeps.ResultStore`;
             default ``~/.cache/toolanalogy/sweeps.sqlite``.
         executor: Where rollouts run; default a local process pool of ``workers``.
         workers: Worker processes (default all CPUs; 0 runs in this process).
-        n_values: Edit values per feature.
-        refine_steps: Bisection rounds per working-range boundary (0: none).
-        joint_cap: Most joint-grid settings (0: no joint grid).
+        n_values: Exhaustive: edit values per feature.
+        refine_steps: Exhaustive: bisection rounds per working-range boundary (0: none).
+        joint_cap: Most joint-grid settings (0: no joint grid; None: 48 exhaustive, 0
+            sequential).
         seed: Seed of the permutation test's and the joint-grid sampler's Generators.
         alpha: Family-wise significance level of the causal tests.
         threshold: Success rate at which a counterfactual counts as working.
+        procedure: ``"sequential"`` (the default) or ``"exhaustive"`` (see stage 3).
+        active_budget: Rollouts of active sampling for the success model (0: none; then the
+            working-range rule stays the default).
+        batch: Sequential: seeds per batch.
+        resolution: Sequential: widest interval [slider] left between a working and a
+            failing edit at a range end.
         progress: Show progress bars.
         log: Called with one line per stage (None: silent).
         rollout_fn: Rollout function for the sweeps (default ``toolanalogy_envs.rollout``).
