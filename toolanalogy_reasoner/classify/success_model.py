@@ -43,6 +43,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from toolanalogy_reasoner.classify.decision import (
     Decision,
@@ -224,11 +225,14 @@ class SuccessModel:
             self._fit = None
             return
         self._constant_p = None
-        if penalty is None:
-            penalty = choose_penalty(u, self.y, ids, seed=self.seed) \
-                if kind == "logistic-spline" else 0.0
-        self.penalty = float(penalty)
-        self._fit = _learner(kind, self.penalty, self.seed).fit(u, self.y)
+        # One thread: on a few hundred rows threads do not pay, and OpenMP threads on a
+        # loaded machine made a cross-validation 20 times slower.
+        with threadpool_limits(limits=1):
+            if penalty is None:
+                penalty = choose_penalty(u, self.y, ids, seed=self.seed) \
+                    if kind == "logistic-spline" else 0.0
+            self.penalty = float(penalty)
+            self._fit = _learner(kind, self.penalty, self.seed).fit(u, self.y)
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -245,7 +249,8 @@ class SuccessModel:
         u = self.sliders(x)
         if self._fit is None:
             return np.full(len(u), float(self._constant_p))
-        return self._fit.predict_proba(u)[:, 1]
+        with threadpool_limits(limits=1):
+            return self._fit.predict_proba(u)[:, 1]
 
     def support(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(inside (n,) bool, distance (n,))``: the support test of the module docstring;
@@ -368,14 +373,16 @@ class SuccessModelRule:
         """The verdict on values ``{feature: estimate}``."""
         inferred = {f: float(e.value) for f, e in values.items()}
         x, std, unchecked = self._point(values)
-        p = self.probability(x, std)
         inside, dist = self.model.support(x[None, :])
         # Which feature moves p most: the one whose source value would change p the most.
-        swaps = []
+        # Row 0 is the point itself, row j + 1 has feature j at the source's value (one
+        # predict call for all: a call costs milliseconds whatever its size).
+        moved = np.repeat(x[None, :], len(x) + 1, axis=0)
         for j, inp in enumerate(self.model.inputs):
-            moved = x.copy()
-            moved[j] = inp.source
-            swaps.append(float(self.model.predict(moved[None, :])[0]) - p)
+            moved[j + 1, j] = inp.source
+        preds = self.model.predict(moved)
+        p = float(preds[0]) if not np.any(std > 0) else self.probability(x, std)
+        swaps = preds[1:] - p
         j_best = int(np.argmax(swaps)) if p < self.threshold else int(np.argmin(swaps))
         deciding = self.model.inputs[j_best].name
         suitable = bool(inside[0] and p >= self.threshold)
