@@ -167,6 +167,66 @@ def test_the_ablation_summary_separates_inferred_and_measured_values():
     assert all(c["n"] == 4 for c in summary["accuracy_by_k_measured"])
 
 
+def _heavy_needs_length(length: np.ndarray, mass: np.ndarray) -> np.ndarray:
+    """Synthetic truth: suitable when longer than 0.3 m [m] and lighter than 1.5 kg/m times the
+    length less 0.15 kg [kg] (0.3 kg at 0.3 m), a joint boundary no box of ranges follows."""
+    return (length > 0.3) & (mass < 1.5 * length - 0.15)
+
+
+def _learned_model() -> CausalModel:
+    """:func:`_model` (working ranges length 0.3-0.8 m, mass 0-0.5 kg: what one-at-a-time
+    edits at the source's 0.3 kg find) with a success model trained on rollouts of
+    :func:`_heavy_needs_length`: 40 one-at-a-time rows, then 200 joint ones. The penalty is
+    the one grouped cross-validation picks on these rows (0.1), passed to skip its 18 fits."""
+    from toolanalogy_reasoner.classify.success_model import ModelInput, SuccessModel
+
+    rng = np.random.default_rng(4)
+    inputs = [ModelInput("length", "m", 0.1, 0.4, 0.8),
+              ModelInput("angle", "rad", 0.5, 1.5, 2.5),
+              ModelInput("mass", "kg", 0.05, 0.3, 1.0)]
+    axis = np.repeat(np.array([[v, 1.5, 0.3] for v in np.linspace(0.1, 0.8, 8)]), 5, axis=0)
+    joint = np.column_stack([rng.uniform(0.1, 0.8, 200), rng.uniform(0.5, 2.5, 200),
+                             rng.uniform(0.05, 1.0, 200)])
+    x = np.vstack([axis, joint])
+    y = _heavy_needs_length(x[:, 0], x[:, 2]).astype(float)
+    learned = SuccessModel(inputs, x, y, penalty=0.1,
+                           roles=["sweep"] * len(axis) + ["active"] * 200)
+    base = _model()
+    return CausalModel(base.task, base.source_tool, base.suggester, base.features,
+                       {"success_model": learned.to_json(),
+                        "decision": {"default": "success-model"}})
+
+
+def test_each_rule_is_scored_and_the_results_entry_is_the_default_rules():
+    model = _learned_model()
+    rng = np.random.default_rng(5)
+    length, mass = rng.uniform(0.1, 0.8, 60), rng.uniform(0.05, 1.0, 60)
+    truth = _heavy_needs_length(length, mass)
+    objects = [{"measured": {"length": float(le), "angle": 1.5, "mass": float(m)},
+                "outcomes": [float(ok)] * 2, "label": bool(ok), "observed": False}
+               for le, m, ok in zip(length, mass, truth, strict=True)]
+    summary = ablation.ablation_summary(objects, model)
+    rules = summary["rules"]
+    assert rules["default"] == "success-model"
+    # The box rule's accuracy, counted here from its ranges: it misses the joint boundary.
+    box = (length >= 0.3) & (length <= 0.8) & (mass <= 0.5)
+    assert rules["working-range"]["accuracy"] == pytest.approx(np.mean(box == truth))
+    assert rules["working-range"]["accuracy"] < 0.9
+    assert rules["success-model"]["accuracy"] >= 0.9
+    entry = ablation.results_entry(summary)
+    assert entry["rule"] == "success-model"
+    assert entry["measured"] == rules["success-model"]["accuracy"]
+    assert entry["ceiling"] == 1.0 and entry["inferred"] is None  # nothing observed
+    curve = summary["learning_curve"]
+    assert [c["rollouts"] for c in curve] == sorted(c["rollouts"] for c in curve)
+    assert curve[0]["rollouts"] == 40 and curve[-1]["rollouts"] == 240
+    assert curve[0]["joint_rollouts"] == 0 and curve[-1]["joint_rollouts"] == 200
+    # With one-at-a-time rows only, joint objects lie outside the support: it abstains.
+    assert curve[0]["abstained"] > curve[-1]["abstained"]
+    # The last point is the model in the file, refitted from its own rows.
+    assert curve[-1]["accuracy"] == pytest.approx(rules["success-model"]["accuracy"])
+
+
 def test_the_rollout_ceiling_bounds_any_one_verdict_per_object():
     from toolanalogy_reasoner.bench import rollout_ceiling
 
