@@ -202,9 +202,11 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     config = quick_config(**given) if args.quick else BenchConfig(**given)
     results = run_benchmark(config, args.out, progress=not args.no_progress,
                             log=lambda line: print(line, flush=True))
+    from toolanalogy_reasoner.benchmark.report import method_rows
+
     for task, rows in results.items():
         cells = []
-        for key, row in rows.items():
+        for key, row in method_rows(rows).items():  # the ablation entry is not a method
             value = ("not run" if row["status"] != "ok" else
                      f"{100 * row['top_n_accuracy']:.0f} ± {100 * row['std']:.0f} %")
             cells.append(f"{key} {value}")
