@@ -131,10 +131,11 @@ def test_uneditable_features_are_recorded_with_the_reason_and_their_rate():
 
 
 # ----------------------------------------------------------------------------- train (bookkeeping)
-def test_train_writes_the_model_and_plot_and_a_rerun_simulates_nothing(tmp_path):
+@pytest.mark.parametrize("procedure", ["exhaustive", "sequential"])
+def test_train_writes_the_model_and_plot_and_a_rerun_simulates_nothing(tmp_path, procedure):
     out, store = tmp_path / "pull.json", tmp_path / "sweeps.sqlite"
     kwargs = dict(seeds=3, out=out, store=store, workers=0, rollout_fn=stub_rollout,
-                  progress=False, joint_cap=12)
+                  progress=False, joint_cap=12, procedure=procedure, active_budget=20)
     first = pipeline.train("pull", **kwargs)
     assert first.n_run > 0 and first.n_skipped == 0
     assert out.is_file() and pipeline.plot_path_for(out).is_file()
@@ -152,8 +153,10 @@ def test_train_writes_the_model_and_plot_and_a_rerun_simulates_nothing(tmp_path)
             assert lo <= feature["source_value"] <= hi
             assert set(feature["boundary_tools"]) == {"low", "high"}
     counts = data["counterfactuals"]
-    assert counts["n_sweep_tools"] == 70 and counts["uneditable_rate"] == 0.0
-    assert counts["n_tools"] == 1 + 70 + counts["n_refine_tools"] + counts["n_joint_tools"]
+    n_sweep = 70 if procedure == "exhaustive" else 14  # sequential: the scale's two ends
+    assert counts["n_sweep_tools"] == n_sweep and counts["uneditable_rate"] == 0.0
+    assert data["procedure"]["name"] == procedure
+    assert counts["n_tools"] == 1 + n_sweep + counts["n_refine_tools"] + counts["n_joint_tools"]
     assert counts["n_joint_tools"] <= 12
     assert {"suggest", "counterfactuals", "sweep", "discovery", "total"} <= set(data["timings"])
     joint = data["joint_grid"]
@@ -229,6 +232,33 @@ def pull_training():
 @pytest.fixture(scope="module")
 def reach_training():
     return pipeline.train("reach", store=STORE, progress=False)
+
+
+class _TwoFeatures:
+    """A suggester that proposes two pull features only (keeps the physics check cheap)."""
+
+    def suggest(self, task, tool):
+        return Suggestion(task=task, source_tool="hockey_stick", suggester="test",
+                          candidates=(), final=("shaft_length", "blade_width"),
+                          edit_requests=())
+
+
+@pytest.mark.slow
+def test_sequential_discovery_on_real_rollouts_bisects_the_short_shaft_end(tmp_path):
+    """Real pull rollouts, two features, at most 4 seeds an edit: a too-short shaft fails (the
+    low end is closed and bisected), blade width changes nothing, and far fewer rollouts run
+    than the exhaustive grid's 2 x 10 edits x 4 seeds."""
+    result = pipeline.train("pull", suggester=_TwoFeatures(), seeds=4, batch=2,
+                            resolution=0.25, active_budget=0, store=tmp_path / "s.sqlite",
+                            workers=2, progress=False)
+    model = result.model
+    shaft, blade = model.feature("shaft_length"), model.feature("blade_width")
+    assert shaft.causal and not blade.causal
+    assert shaft.working_range[0] <= shaft.extra["source_value"] <= shaft.working_range[1]
+    low = model.meta["procedure"]["searches"]["shaft_length"]["low"]
+    assert not low["open"] and len(low["tested"]) >= 2  # the end failed, then halvings
+    assert -1.0 < shaft.boundary_tools["low"]["slider"] < 0.0
+    assert result.n_run < 2 * 10 * 4
 
 
 @pytest.mark.slow

@@ -1,15 +1,18 @@
 """Training: discover which features of a task's source tool cause success, and write the model.
 
 :func:`train` runs the stages in order: suggest features, edit the source tool along each
-(counterfactuals), run every (tool, seed) rollout through the resumable sweep runner, test each
-feature for a causal effect and find its working range, refine the ranges' ends by bisection,
-sample the joint grid of the causal features, and write ``model.json`` with its sensitivity
+(counterfactuals), simulate them through the resumable sweep runner (sequentially: bisected
+range ends with sequential seeds, :mod:`.sequential_discovery`; or exhaustively: a grid of
+edits on every seed, refined), test each feature for a causal effect and find its working
+range, optionally sample the joint grid, spend the active-sampling budget near the success
+model's boundary and fit it (:mod:`.active`), and write ``model.json`` with its sensitivity
 plot. The model's contents are assembled in :mod:`.model_build`.
 """
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import pathlib
 import time
 from collections.abc import Callable, Sequence
@@ -19,6 +22,7 @@ import numpy as np
 
 from toolanalogy_envs import make_tool
 from toolanalogy_envs.tool import Tool
+from toolanalogy_reasoner.classify.success_model import SuccessModel
 from toolanalogy_reasoner.counterfactuals import (
     Counterfactual,
     CounterfactualSet,
@@ -27,6 +31,7 @@ from toolanalogy_reasoner.counterfactuals import (
 )
 from toolanalogy_reasoner.discovery import (
     JointGrid,
+    SequentialTest,
     WorkingRange,
     joint_grid,
     plot_sensitivity,
@@ -34,22 +39,46 @@ from toolanalogy_reasoner.discovery import (
 )
 from toolanalogy_reasoner.errors import PipelineError, ReasonerError
 from toolanalogy_reasoner.ground_truth import DEFAULT_STORE
+from toolanalogy_reasoner.pipeline.active import (
+    DEFAULT_ACTIVE_BUDGET,
+    ActiveRun,
+    fit_success_model,
+    model_inputs,
+    sample_actively,
+)
 from toolanalogy_reasoner.pipeline.model_build import build_model
 from toolanalogy_reasoner.pipeline.models import plot_path_for
 from toolanalogy_reasoner.pipeline.results import TrainResult
 from toolanalogy_reasoner.pipeline.run_state import Discovery, FeatureData, JointRun, Runner
+from toolanalogy_reasoner.pipeline.sequential_discovery import (
+    DEFAULT_RESOLUTION,
+    SequentialRun,
+    discover_sequentially,
+)
 from toolanalogy_reasoner.suggest import FeatureSuggester, Suggestion, make_suggester
 from toolanalogy_reasoner.sweeps import Executor, ResultStore, executor_for
 from toolanalogy_reasoner.sweeps.code_version import task_code_version
 from toolanalogy_reasoner.tasks import lookup_task
 
-__all__ = ["DEFAULT_JOINT_CAP", "DEFAULT_REFINE_STEPS", "train"]
+__all__ = ["DEFAULT_JOINT_CAP", "DEFAULT_PROCEDURE", "DEFAULT_REFINE_STEPS", "PROCEDURES",
+           "train"]
 
-DEFAULT_REFINE_STEPS = 2  # bisection steps per working-range boundary of a causal feature
-DEFAULT_JOINT_CAP = 48  # most joint-grid settings simulated
+PROCEDURES = ("sequential", "exhaustive")
+DEFAULT_PROCEDURE = "sequential"  # bisected range ends with sequential seeds (one pool)
+DEFAULT_REFINE_STEPS = 2  # exhaustive: bisection steps per working-range boundary
+DEFAULT_JOINT_CAP = 48  # exhaustive: most joint-grid settings simulated
 _JOINT_OVERSAMPLE = 4  # joint-grid design rows drawn per setting kept (infeasible ones skipped)
 
 Say = Callable[[str], None]
+
+
+@dataclasses.dataclass(frozen=True)
+class Learned:
+    """The success model of a run, the evidence naming the default rule, the active run."""
+
+    model: SuccessModel
+    decision: dict[str, Any]
+    active: ActiveRun | None
 
 
 def _bisections(data: FeatureData, rng_: WorkingRange | None) -> list[float]:
@@ -90,10 +119,14 @@ def train(
     workers: int | None = None,
     n_values: int = 10,
     refine_steps: int = DEFAULT_REFINE_STEPS,
-    joint_cap: int = DEFAULT_JOINT_CAP,
+    joint_cap: int | None = None,
     seed: int = 0,
     alpha: float = 0.05,
     threshold: float = 0.5,
+    procedure: str = DEFAULT_PROCEDURE,
+    active_budget: int = DEFAULT_ACTIVE_BUDGET,
+    batch: int = 3,
+    resolution: float = DEFAULT_RESOLUTION,
     progress: bool = True,
     log: Say | None = None,
     rollout_fn: Callable[..., Any] | None = None,
@@ -103,23 +136,30 @@ def train(
     Stages (each logged through ``log``):
 
     1. **Suggest** features (``suggester``: ``"offline"``, ``"vlm"`` or a suggester object).
-    2. **Counterfactuals**: ``n_values`` edits per feature
-       (:func:`~toolanalogy_reasoner.counterfactuals.generate_counterfactuals`).
-    3. **Sweep**: the source and every counterfactual on seeds ``0..seeds-1`` through
-       :func:`~toolanalogy_reasoner.sweeps.run_sweep` (resumable: finished rollouts come from
-       ``store``).
+    2. **Counterfactuals**: per feature the edit scale's two ends (sequential) or ``n_values``
+       edits (exhaustive; :func:`~toolanalogy_reasoner.counterfactuals.generate_counterfactuals`).
+    3. **Sweep** through :func:`~toolanalogy_reasoner.sweeps.run_sweep` (resumable: finished
+       rollouts come from ``store``). Sequential (the default): each side of every feature is
+       bisected from its end until the last working and the first failing slider are at most
+       ``resolution`` apart, each edit's seeds run in batches of ``batch`` and stop once the
+       truncated SPRT (:class:`~toolanalogy_reasoner.discovery.SequentialTest`, at most
+       ``seeds``) is sure of its verdict, and every round sends all features' batches to the
+       one executor. Exhaustive: the source and every edit on seeds ``0..seeds-1``.
     4. **Discovery**: a seed-stratified permutation test per feature with a Holm correction
        (:func:`~toolanalogy_reasoner.discovery.stats.discover`), then each causal feature's
        working range (:func:`~toolanalogy_reasoner.discovery.ranges.working_range`).
-    5. **Refinement**: ``refine_steps`` rounds of bisection between each end of a causal
-       working range and the first failing setting beyond it, so the range's ends (and the
-       boundary tools) are known to a quarter of a sweep step with the default 2 rounds.
-       The curves, tests and ranges are recomputed after every round.
-    6. **Joint grid** over the causal geometric and physical features, on their working
-       levels plus the first failing level beyond each end, capped at ``joint_cap`` settings
-       (:func:`~toolanalogy_reasoner.discovery.ranges.joint_grid`); its conditional success
-       table goes into the model.
-    7. **Write** ``out`` (``model.json``) and the sensitivity plot next to it
+    5. **Refinement** (exhaustive): ``refine_steps`` rounds of bisection between each end of a
+       causal working range and the first failing setting beyond it; the curves, tests and
+       ranges are recomputed after every round.
+    6. **Joint grid** over the causal features, on their working levels plus the first failing
+       level beyond each end, capped at ``joint_cap`` settings (default 48 exhaustive, 0
+       sequential; :func:`~toolanalogy_reasoner.discovery.ranges.joint_grid`); its
+       conditional success table goes into the model.
+    7. **Success model**: ``active_budget`` rollouts of joint edits near its boundary
+       (:func:`~toolanalogy_reasoner.pipeline.active.sample_actively`), then the model fitted
+       on every rollout of the run and the default decision rule chosen by cross-validation on
+       those rollouts (:func:`~toolanalogy_reasoner.pipeline.active.fit_success_model`).
+    8. **Write** ``out`` (``model.json``) and the sensitivity plot next to it
        (``<stem>_sensitivity.png``).
 
     The options stay separate keywords (no settings object) because the command line and the
@@ -128,18 +168,25 @@ def train(
     Args:
         task: ``"pull"``, ``"scoop"``, ``"reach"`` or their env ids.
         suggester: Suggester kind or object.
-        seeds: Rollouts per counterfactual (seeds 0..seeds-1).
+        seeds: Rollouts per counterfactual (seeds 0..seeds-1; sequential: the most per edit).
         out: Path of the model file; None writes nothing.
         store: Result store path or :class:`~toolanalogy_reasoner.sweeps.ResultStore`;
             default ``~/.cache/toolanalogy/sweeps.sqlite``.
         executor: Where rollouts run; default a local process pool of ``workers``.
         workers: Worker processes (default all CPUs; 0 runs in this process).
-        n_values: Edit values per feature.
-        refine_steps: Bisection rounds per working-range boundary (0: none).
-        joint_cap: Most joint-grid settings (0: no joint grid).
+        n_values: Exhaustive: edit values per feature.
+        refine_steps: Exhaustive: bisection rounds per working-range boundary (0: none).
+        joint_cap: Most joint-grid settings (0: no joint grid; None: 48 exhaustive, 0
+            sequential).
         seed: Seed of the permutation test's and the joint-grid sampler's Generators.
         alpha: Family-wise significance level of the causal tests.
         threshold: Success rate at which a counterfactual counts as working.
+        procedure: ``"sequential"`` (the default) or ``"exhaustive"`` (see stage 3).
+        active_budget: Rollouts of active sampling for the success model (0: none; then the
+            working-range rule stays the default).
+        batch: Sequential: seeds per batch.
+        resolution: Sequential: widest interval [slider] left between a working and a
+            failing edit at a range end.
         progress: Show progress bars.
         log: Called with one line per stage (None: silent).
         rollout_fn: Rollout function for the sweeps (default ``toolanalogy_envs.rollout``).
@@ -156,35 +203,51 @@ def train(
     started = time.perf_counter()
     timings: dict[str, float] = {}
     spec = lookup_task(task)
-    _check_counts(seeds=seeds, joint_cap=joint_cap, refine_steps=refine_steps)
+    if procedure not in PROCEDURES:
+        raise PipelineError(f"unknown discovery procedure {procedure!r}; use one of "
+                            f"{', '.join(PROCEDURES)}")
+    sequential = procedure == "sequential"
+    if joint_cap is None:
+        joint_cap = 0 if sequential else DEFAULT_JOINT_CAP
+    _check_counts(seeds=seeds, joint_cap=joint_cap, refine_steps=refine_steps, batch=batch,
+                  active_budget=active_budget)
+    test = SequentialTest(threshold=threshold, batch=batch, max_seeds=seeds) if sequential \
+        else None
     suggester_obj = make_suggester(suggester) if isinstance(suggester, str) else suggester
     source, suggestion, cfs = _suggest_and_edit(spec.name, suggester_obj, n_values, timings,
-                                                say)
+                                                say, ends_only=sequential)
     store = DEFAULT_STORE if store is None else store
     if not hasattr(store, "done_keys"):
         pathlib.Path(store).expanduser().parent.mkdir(parents=True, exist_ok=True)
     code_version = task_code_version(spec.name) if rollout_fn is None else None
+    searched: SequentialRun | None = None
     with contextlib.ExitStack() as stack:
         if executor is None:
             executor = stack.enter_context(executor_for(workers))
         runner = Runner(spec.env_id, range(seeds), store, executor, rollout_fn, code_version,
                         progress)
-        runner.run(cfs.tools())
-        timings["sweep"] = runner.seconds
-        say(f"sweep: {len(cfs.tools())} tools x {seeds} seeds ({runner.n_run} run, "
-            f"{runner.n_skipped} from the store) in {runner.seconds:.1f} s")
         found = Discovery(runner, source, cfs, alpha=alpha, threshold=threshold, seed=seed)
-        found.analyse()
-        timings["discovery"] = found.seconds
-        refined = _refine(found, refine_steps, timings, say)
+        if sequential:
+            assert test is not None
+            searched = discover_sequentially(found, test=test, resolution=resolution, say=say)
+            refined = [c for d in found.data.values() for c in d.points if c.role == "bisect"]
+            timings["sweep"], timings["refine"] = runner.seconds, 0.0
+        else:
+            runner.run(cfs.tools())
+            timings["sweep"] = runner.seconds
+            say(f"sweep: {len(cfs.tools())} tools x {seeds} seeds ({runner.n_run} run, "
+                f"{runner.n_skipped} from the store) in {runner.seconds:.1f} s")
+            found.analyse()
+            refined = _refine(found, refine_steps, timings, say)
         joint = _joint(found, joint_cap, timings, say)
+        learned = _learn(found, joint, active_budget, seed, timings, say)
     timings["discovery"] = found.seconds
     return _finish(spec.name, source, suggestion, cfs, found, refined, joint, timings, out,
-                   started, say)
+                   started, say, searched, learned)
 
 
 def _check_counts(**counts: int) -> None:
-    lows = {"seeds": 2, "joint_cap": 0, "refine_steps": 0}
+    lows = {"seeds": 2, "joint_cap": 0, "refine_steps": 0, "batch": 1, "active_budget": 0}
     why = {"seeds": " (the causal test compares seeds)"}
     for name, value in counts.items():
         if isinstance(value, bool) or not isinstance(value, int) or value < lows[name]:
@@ -193,16 +256,18 @@ def _check_counts(**counts: int) -> None:
 
 
 def _suggest_and_edit(task: str, suggester: FeatureSuggester, n_values: int,
-                      timings: dict[str, float], say: Say
+                      timings: dict[str, float], say: Say, *, ends_only: bool = False
                       ) -> tuple[Tool, Suggestion, CounterfactualSet]:
-    """Stages 1 and 2: the suggested features and their one-at-a-time edits."""
+    """Stages 1 and 2: the suggested features and their one-at-a-time edits (``n_values`` per
+    feature, or only the edit scale's two ends for the sequential search)."""
     t0 = time.perf_counter()
     source = make_tool(lookup_task(task).source_tool)
     suggestion = suggester.suggest(task, source)
     timings["suggest"] = time.perf_counter() - t0
     say(f"suggest ({suggestion.suggester}): {', '.join(suggestion.final)}")
     t0 = time.perf_counter()
-    cfs = generate_counterfactuals(source, suggestion, n_values=n_values)
+    cfs = generate_counterfactuals(source, suggestion, n_values=n_values,
+                                   sliders=(-1.0, 1.0) if ends_only else None)
     timings["counterfactuals"] = time.perf_counter() - t0
     say(f"counterfactuals: {cfs.n_tools} tools over {len(cfs.features)} features; "
         f"uneditable {len(cfs.uneditable)}/{cfs.n_suggested} ({cfs.uneditable_rate:.0%})")
@@ -273,14 +338,44 @@ def _joint(found: Discovery, cap: int, timings: dict[str, float], say: Say) -> J
     return JointRun(tuple(joint), grid_, cap, n_refused)
 
 
+def _learn(found: Discovery, joint: JointRun, budget: int, seed: int,
+           timings: dict[str, float], say: Say) -> Learned | None:
+    """Stage 7: active sampling near the boundary, then the success model and the evidence
+    that names the default decision rule (None without a causal feature)."""
+    inputs = model_inputs(found)
+    if not inputs:
+        return None
+    t0 = time.perf_counter()
+    active = sample_actively(found, inputs, budget, seed=seed, joint=joint.counterfactuals,
+                             say=say) if budget else None
+    timings["active"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    extra = [*joint.counterfactuals, *(active.counterfactuals if active else ())]
+    model, decision = fit_success_model(found, inputs, extra, seed=seed)
+    timings["success_model"] = time.perf_counter() - t0
+    say(f"success model on {len(model.y)} rollouts; default rule {decision['default']} "
+        f"({decision['why']})")
+    return Learned(model, decision, active)
+
+
 def _finish(task: str, source: Tool, suggestion: Suggestion, cfs: CounterfactualSet,
             found: Discovery, refined: Sequence[Counterfactual], joint: JointRun,
             timings: dict[str, float], out: str | pathlib.Path | None, started: float,
-            say: Say) -> TrainResult:
+            say: Say, searched: SequentialRun | None = None,
+            learned: Learned | None = None) -> TrainResult:
     """Stage 7: build the model, write it with its plot, and report the timings."""
     t0 = time.perf_counter()
     timings["total"] = time.perf_counter() - started  # updated once the files are written
-    model = build_model(task, source, suggestion, cfs, found, refined, joint, timings)
+    model = build_model(task, source, suggestion, cfs, found, refined, joint, timings,
+                        searched)
+    if learned is not None:
+        model.meta["success_model"] = learned.model.to_json()
+        model.meta["decision"] = learned.decision
+        if learned.active is not None:
+            model.meta["active_sampling"] = {
+                "rollouts": len(learned.active.counterfactuals),
+                "rounds": learned.active.rounds, "refused": learned.active.refused,
+                "seconds": learned.active.seconds}
     model_path = plot_path = None
     if out is not None:
         path = pathlib.Path(out)
