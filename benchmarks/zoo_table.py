@@ -115,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
         env.close()
         all_met &= met_count == len(names)
         lines += ["", f"{met_count} of {len(names)} behave as expected "
-                      f"(code version `{result.code_version[:12]}`, entry point {source}).", ""]
+                      f"(code version `{result.code_version}`, entry point {source}).", ""]
         print(f"{task}: {met_count}/{len(names)} as expected", flush=True)
     Path(args.out).write_text("\n".join(lines))
     print(f"wrote {args.out}")
