@@ -221,7 +221,8 @@ def test_each_rule_is_scored_and_the_results_entry_is_the_default_rules():
     assert [c["rollouts"] for c in curve] == sorted(c["rollouts"] for c in curve)
     assert curve[0]["rollouts"] == 40 and curve[-1]["rollouts"] == 240
     assert curve[0]["joint_rollouts"] == 0 and curve[-1]["joint_rollouts"] == 200
-    # With one-at-a-time rows only, joint objects lie outside the support: it abstains.
+    # With the length-axis rows only, no rollout tested another mass than the source's:
+    # objects of other masses lie outside the support, and the rule abstains.
     assert curve[0]["abstained"] > curve[-1]["abstained"]
     # The last point is the model in the file, refitted from its own rows.
     assert curve[-1]["accuracy"] == pytest.approx(rules["success-model"]["accuracy"])

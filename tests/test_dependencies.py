@@ -14,7 +14,8 @@ tomllib = pytest.importorskip("tomllib", reason="needs Python 3.11's tomllib")
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 PACKAGES = ("toolanalogy_envs", "toolanalogy_reasoner")
 # Distribution name -> import name, where they differ by more than "-" and "_".
-IMPORT_NAMES = {"pin": "pinocchio", "stable-baselines3": "stable_baselines3"}
+IMPORT_NAMES = {"pin": "pinocchio", "scikit-learn": "sklearn",
+                "stable-baselines3": "stable_baselines3"}
 # Required dependencies no module imports by name, with what uses them; each is checked below.
 INDIRECT = {
     "rtree": "trimesh's spatial index behind trimesh.proximity.closest_point "

@@ -22,9 +22,11 @@ def test_readme_python_example_runs(tmp_path, monkeypatch):
 def test_readme_first_screen_has_install_and_test_commands():
     first_screen = "\n".join((ROOT / "README.md").read_text().splitlines()[:40])
     assert "pip install" in first_screen and "toolanalogy rollout pull" in first_screen
-    assert "python -m pytest" in first_screen
-    ci = (ROOT / ".ci" / "run").read_text()
-    assert "\npython -m pytest\n" in ci  # CI runs exactly the README's test command
+    test_lines = [ln.strip() for ln in first_screen.splitlines()
+                  if ln.strip().startswith("python -m pytest")]
+    assert len(test_lines) == 1, test_lines
+    ci_lines = [ln.strip() for ln in (ROOT / ".ci" / "run").read_text().splitlines()]
+    assert test_lines[0] in ci_lines  # CI runs exactly the README's test command
 
 
 def test_env_docs_are_generated_from_the_docstrings():

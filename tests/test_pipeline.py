@@ -273,7 +273,17 @@ def test_pull_discovery_finds_shaft_length_angle_and_mass_causal_but_not_blade_w
         lo, hi = f.working_range
         assert lo <= f.extra["source_value"] <= hi, f.name
         assert f.p_value < f.extra["alpha"] and f.effect > f.extra["noise_floor"]
-    assert pull_training.n_tools >= 120
+    # Sequential discovery searches both ends of every feature's range: each side tests its
+    # end edit at least, so every feature adds two tools or more, and it stops early where
+    # the ends are settled, so it runs fewer tools than the 10-per-feature exhaustive grid.
+    searches = model.meta["procedure"]["searches"]
+    assert set(searches) == {f.name for f in model.features}
+    for name, sides in searches.items():
+        assert sides["low"]["tested"] and sides["high"]["tested"], name
+    assert pull_training.n_tools >= 1 + 2 * len(searches)
+    procedure = model.meta["procedure"]
+    exhaustive = 10 * len(searches) * procedure["test"]["max_seeds"]  # 10 edits per feature
+    assert procedure["seeds_per_edit"]["total"] < exhaustive / 2
 
 
 @pytest.mark.slow
@@ -433,7 +443,9 @@ def test_every_library_explanation_names_the_deciding_feature(pull_training):
     for report in selection.candidates:
         assert report.deciding_feature is not None
         assert report.deciding_feature in report.explanation
-        assert report.explanation.startswith("suitable" if report.suitable else "rejected")
+        # An unsuitable call is a rejection, or an abstention (outside the rollouts' support).
+        starts = ("suitable",) if report.suitable else ("rejected", "abstained (rejected)")
+        assert report.explanation.startswith(starts), report.explanation
     rows = selection.to_json()
     assert [set(r) for r in rows] == [{"name", "suitable", "score", "explanation",
                                        "inferred"}] * len(rows)

@@ -64,17 +64,21 @@ def test_a_constant_model_is_flagged_as_worse_by_cross_validation(synthetic):
     assert cv["learners"]["boosted-trees"]["all"]["n"] == len(model.y)
 
 
-def test_points_far_from_every_rollout_are_outside_the_support():
+def test_values_beyond_what_any_rollout_tested_are_outside_the_support():
     rng = np.random.default_rng(1)
     u = np.column_stack([rng.uniform(-1, 0, 300), rng.uniform(-1, 0, 300)])  # one quadrant
     model = SuccessModel(INPUTS, _values(u), (rng.random(300) < _truth(u)).astype(float))
-    inside, dist = model.support(_values(np.array([[-0.5, -0.5], [0.8, 0.8], [1.4, -0.5]])))
-    assert inside.tolist() == [True, False, False]
-    assert dist[1] > model.support_radius and 0 < model.support_radius < 0.3
+    inside, excess = model.support(_values(np.array([[-0.5, -0.5], [0.8, 0.8], [1.4, -0.5],
+                                                    [-0.9, -0.1]])))
+    assert inside.tolist() == [True, False, False, True]
+    assert excess[0].tolist() == [0.0, 0.0] and excess[3].tolist() == [0.0, 0.0]
+    assert excess[1] == pytest.approx([0.8 - u[:, 0].max(), 0.8 - u[:, 1].max()], abs=1e-9)
+    assert excess[2, 1] == 0.0 and excess[2, 0] >= 1.4 - 1e-9
     rule = SuccessModelRule(model)
     far = rule.decide({"length": Measured(float(INPUTS[0].value(0.8))),
                        "mass": Measured(float(INPUTS[1].value(0.8)))})
     assert not far.suitable and far.in_support is False and "abstained" in far.explanation
+    assert far.deciding_feature in far.explanation
 
 
 def test_the_rule_ranks_by_probability_and_names_the_feature(synthetic):

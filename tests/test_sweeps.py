@@ -453,7 +453,10 @@ def test_executor_arguments_are_checked():
 # -- kill and resume -----------------------------------------------------------------------------
 _CHILD = textwrap.dedent(
     """
-    import sys
+    import signal, sys
+    # Ctrl-C as a terminal delivers it: a shell without job control starts background jobs
+    # (CI's) with SIGINT ignored, and Python then leaves it ignored.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     from test_sweeps import sweep, sweep_jobs
     from toolanalogy_reasoner.sweeps import LocalProcessExecutor
     jobs = sweep_jobs(int(sys.argv[2]))[int(sys.argv[3]):int(sys.argv[4])]

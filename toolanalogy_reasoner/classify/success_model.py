@@ -27,12 +27,18 @@ gradient-boosted trees calibrated by ``CalibratedClassifierCV`` and with the wor
 Inputs are mapped to slider coordinates ``u`` with each feature's edit scale (``lo -> -1``,
 source ``-> 0``, ``hi -> +1``, piecewise linearly), the scale the edits were drawn on.
 
-Support test (:meth:`SuccessModel.support`): a point is inside the data's support when every
-coordinate lies on the edit scale (``|u| <= 1``) and its distance to the nearest training tool
-(Euclidean, slider units) is at most the support radius: the 95th percentile, over the training
-tools, of each one's distance to its nearest other training tool. A point is then no farther
-from the rollouts than nearly all rollouts are from each other. Outside the support the rule
-abstains: it rejects, as the paper rejects values no edit tested, and says so.
+Support test (:meth:`SuccessModel.support`): a point is inside the data's support when each
+of its coordinates lies within the values the training tools tested for that feature (per
+feature, the smallest to the largest slider of any training tool; ``[-1, 1]`` when discovery
+made both end edits). Outside it the rule abstains: it rejects, as the paper rejects values no
+edit tested, and says so. The test is per feature, not a distance to the nearest training tool:
+the training tools are placed by design (one-at-a-time edits on the axes, active samples at the
+boundary), not drawn from where candidates fall, so their spacing says nothing about where the
+model holds; between the axes it interpolates with the additive spline terms the box rule
+uses too. A nearest-neighbour radius (the 95th percentile of the training tools' spacing) was
+the first test: it abstained on 20 of the 30 joint edits of the held-out-stick test in
+``tests/test_pipeline.py``, mostly interior ones the model called right, because the active
+samples crowd the boundary and leave the confident interior empty.
 """
 
 from __future__ import annotations
@@ -216,8 +222,7 @@ class SuccessModel:
         self.seed = int(seed)
         u = self.sliders(self.x)
         ids = _tool_ids(self.x)
-        self._train_u = np.unique(np.round(u, 9), axis=0)
-        self.support_radius = _support_radius(self._train_u)
+        self.tested_lo, self.tested_hi = u.min(axis=0), u.max(axis=0)  # (k,) [slider units]
         if len(np.unique(self.y)) < 2:
             # One class only: no boundary to learn; add-one smoothed rate everywhere.
             self._constant_p: float | None = (self.y.sum() + 1.0) / (len(self.y) + 2.0)
@@ -253,17 +258,18 @@ class SuccessModel:
             return self._fit.predict_proba(u)[:, 1]
 
     def support(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(inside (n,) bool, distance (n,))``: the support test of the module docstring;
-        ``distance`` [slider units] is to the nearest training tool."""
+        """``(inside (n,) bool, excess (n, k))``: the support test of the module docstring;
+        ``excess`` [slider units] is how far each coordinate lies beyond the tested values
+        (0 inside them)."""
         u = self.sliders(x)
-        dist = _nearest(u, self._train_u)
-        on_scale = np.all(np.abs(u) <= 1.0 + 1e-6, axis=1)
-        return on_scale & (dist <= self.support_radius + 1e-12), dist
+        excess = np.maximum(np.maximum(self.tested_lo - u, u - self.tested_hi), 0.0)
+        return np.all(excess <= 1e-6, axis=1), excess
 
     def to_json(self) -> dict[str, Any]:
         """The ``success_model`` section of a model file."""
         return {"schema": SCHEMA, "kind": self.kind, "penalty": self.penalty,
-                "knots": _KNOTS, "support_radius": self.support_radius, "seed": self.seed,
+                "knots": _KNOTS, "seed": self.seed,
+                "tested": {"lo": self.tested_lo.tolist(), "hi": self.tested_hi.tolist()},
                 "inputs": [i.to_json() for i in self.inputs],
                 "train": {"x": np.round(self.x, 9).tolist(), "y": self.y.astype(int).tolist(),
                           "roles": list(self.roles)}}
@@ -294,24 +300,6 @@ class SuccessModel:
         except (KeyError, TypeError, ValueError) as exc:
             raise ClassificationError(f"{where} is malformed ({type(exc).__name__}: {exc}); "
                                       "retrain with `toolanalogy train`") from None
-
-
-def _nearest(u: np.ndarray, train: np.ndarray) -> np.ndarray:
-    """Distance (n,) [slider units] from each row of ``u`` to its nearest row of ``train``."""
-    out = np.empty(len(u))
-    for start in range(0, len(u), 512):
-        d = ((u[start:start + 512, None, :] - train[None, :, :]) ** 2).sum(axis=-1)
-        out[start:start + 512] = np.sqrt(d.min(axis=1))
-    return out
-
-
-def _support_radius(train: np.ndarray) -> float:
-    """The 95th percentile of the training tools' distances to their nearest other one."""
-    if len(train) < 2:
-        return 0.0
-    d = ((train[:, None, :] - train[None, :, :]) ** 2).sum(axis=-1)
-    np.fill_diagonal(d, np.inf)
-    return float(np.quantile(np.sqrt(d.min(axis=1)), 0.95))
 
 
 # ----------------------------------------------------------------------------- the rule
@@ -373,7 +361,7 @@ class SuccessModelRule:
         """The verdict on values ``{feature: estimate}``."""
         inferred = {f: float(e.value) for f, e in values.items()}
         x, std, unchecked = self._point(values)
-        inside, dist = self.model.support(x[None, :])
+        inside, excess = self.model.support(x[None, :])
         # Which feature moves p most: the one whose source value would change p the most.
         # Row 0 is the point itself, row j + 1 has feature j at the source's value (one
         # predict call for all: a call costs milliseconds whatever its size).
@@ -384,24 +372,26 @@ class SuccessModelRule:
         p = float(preds[0]) if not np.any(std > 0) else self.probability(x, std)
         swaps = preds[1:] - p
         j_best = int(np.argmax(swaps)) if p < self.threshold else int(np.argmin(swaps))
+        if not inside[0]:  # abstained: the feature farthest beyond its tested values decides
+            j_best = int(np.argmax(excess[0]))
         deciding = self.model.inputs[j_best].name
         suitable = bool(inside[0] and p >= self.threshold)
         return Decision(suitable=suitable, inferred=inferred, violations=(),
                         unchecked=unchecked, deciding_feature=deciding,
                         margin=float(p - self.threshold),
-                        explanation=self._explain(x, p, bool(inside[0]), float(dist[0]),
-                                                  j_best, unchecked),
+                        explanation=self._explain(x, p, bool(inside[0]), j_best, unchecked),
                         probability=p, in_support=bool(inside[0]))
 
-    def _explain(self, x: np.ndarray, p: float, inside: bool, dist: float, j: int,
+    def _explain(self, x: np.ndarray, p: float, inside: bool, j: int,
                  unchecked: Sequence[str]) -> str:
         inp = self.model.inputs[j]
         value = format_value(float(x[j]), inp.unit)
         if not inside:
-            text = (f"abstained (rejected): outside the training rollouts' support (nearest "
-                    f"tested edit {dist:.2f} slider units away, support radius "
-                    f"{self.model.support_radius:.2f}; predicted success {p:.0%}, not "
-                    f"trusted); e.g. {inp.name} {value}")
+            lo, hi = (format_value(float(inp.value(u)), inp.unit)
+                      for u in (self.model.tested_lo[j], self.model.tested_hi[j]))
+            text = (f"abstained (rejected): {inp.name} {value} lies outside the values the "
+                    f"training edits tested ({lo} to {hi}); predicted success {p:.0%}, not "
+                    f"trusted")
         elif p >= self.threshold:
             text = (f"suitable: predicted success {p:.0%}; the feature that lowers it most: "
                     f"{inp.name} {value} (source {format_value(inp.source, inp.unit)})")

@@ -216,6 +216,10 @@ def _best_plane(
             consider(turned, s0 + np.linspace(-span, span, 9))
         else:
             consider(turned, np.zeros(1))
+    if search_offsets:  # then the offset alone, on a grid a quarter as coarse again
+        _, _, _, normal, point = best
+        s0 = float((point - centroid) @ normal)
+        consider(normal, s0 + np.linspace(-span / 4, span / 4, 9))
     _, chamfer, violation, normal, point = best
     return normal, point, chamfer, violation
 
