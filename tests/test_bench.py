@@ -21,6 +21,7 @@ import pathlib
 import numpy as np
 import pytest
 
+import toolanalogy_envs as te
 from toolanalogy_reasoner import bench
 from toolanalogy_reasoner.bench import (
     PAPER_TABLE,
@@ -293,6 +294,8 @@ def test_config_refuses_unknown_tasks_methods_and_bad_counts():
         BenchConfig(ray_address="auto")
     with pytest.raises(BenchError, match="classifier must be"):
         BenchConfig(classifier="gradient")
+    with pytest.raises(BenchError, match="unknown object set 'zoo'.*heldout"):
+        BenchConfig(object_set="zoo")
     assert BenchConfig(classifier="joint", executor="ray").to_json()["executor"] == "ray"
 
 
@@ -399,6 +402,22 @@ def quick_run(tmp_path_factory):
     code = main(["bench", "--tasks", "reach", "--quick", "--out", str(out), "--store", store,
                  "--workers", "2", "--no-progress"])
     return code, out
+
+
+@pytest.mark.slow
+def test_bench_on_the_held_out_set_ranks_its_objects_against_their_simulated_labels(tmp_path):
+    store = os.environ.get("TOOLANALOGY_TEST_STORE") or str(tmp_path / "sweeps.sqlite")
+    code = main(["bench", "--tasks", "reach", "--set", "heldout", "--methods", "dino",
+                 "--seeds", "1", "--gt-seeds", "1", "--generated", "0", "--out",
+                 str(tmp_path), "--store", store, "--workers", "2", "--no-progress"])
+    assert code == 0
+    details = json.loads((tmp_path / "details.json").read_text())
+    reach = details["tasks"]["reach"]
+    assert reach["candidates"] == te.tool_names(task="reach", role="heldout")
+    assert set(reach["suitable"]) <= set(reach["candidates"])
+    assert (tmp_path / "gt" / "heldout_reach.json").is_file()
+    assert "held-out objects the simulated ground truth labels suitable" in (
+        tmp_path / "results.md").read_text()
 
 
 @pytest.mark.slow

@@ -202,7 +202,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         given.update(_parse_generated(args.generated))
     given.update(tasks=tuple(t.strip() for t in args.tasks.split(",") if t.strip()),
                  workers=args.workers, store=args.store, executor=args.executor,
-                 ray_address=args.ray_address, ideal_sensing=args.ideal_sensing)
+                 ray_address=args.ray_address, ideal_sensing=args.ideal_sensing,
+                 object_set=args.set)
     if args.methods:
         given["methods"] = tuple(m.strip() for m in args.methods.split(",") if m.strip())
     config = quick_config(**given) if args.quick else BenchConfig(**given)
@@ -451,7 +452,8 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     p = _subcommand(
         sub, "bench", _cmd_bench,
         help="benchmark every method against the simulated ground truth (the paper's Table 1)",
-        description="Per task: simulate the ground truth of the library objects, train the "
+        description="Per task: simulate the ground truth of the library objects (or, with "
+        "--set heldout, of the held-out set), train the "
         "reasoner on the source tool, and rank the candidates with it and with every "
         "baseline on N placement seeds; report each method's top-n accuracy (n = suitable "
         "objects), mean and std over seeds, beside the paper's numbers. Also the feature "
@@ -494,6 +496,9 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--ideal-sensing", action="store_true",
                    help="Ours with exact depth, the simulator's object mask and the privileged "
                    "weighing (default realistic sensing, docs/sensing.md)")
+    p.add_argument("--set", default="library", choices=["library", "heldout"],
+                   help="the candidates: the library objects (default, the paper's Table 1) or "
+                   "the held-out set (docs/heldout.md; nothing was tuned on it)")
     _add_sweep_options(p)
 
 

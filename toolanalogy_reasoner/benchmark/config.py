@@ -86,6 +86,10 @@ class BenchConfig:
         ideal_sensing: Ours sees exact depth, the simulator's object mask and weighs with the
             privileged weighing (the behaviour before realistic sensing); default realistic
             sensing (:mod:`~toolanalogy_reasoner.perception.sensors`).
+        object_set: The candidates: ``"library"`` (the library objects, the paper's Table 1)
+            or ``"heldout"`` (the held-out set of ``toolanalogy_envs.objects.heldout``, 30
+            objects per task, nothing tuned on them); a key of
+            :data:`~toolanalogy_reasoner.ground_truth.OBJECT_SETS`.
         quick: This is a ``--quick`` run (recorded in the outputs).
     """
 
@@ -116,6 +120,7 @@ class BenchConfig:
     vlm_second_opinion: bool = True
     ablation_seed: int = 0
     ideal_sensing: bool = False
+    object_set: str = "library"
     quick: bool = False
 
     def __post_init__(self) -> None:
@@ -151,6 +156,9 @@ class BenchConfig:
             raise BenchError(f"executor must be 'local' or 'ray', got {self.executor!r}")
         if self.ray_address is not None and self.executor != "ray":
             raise BenchError(f"a Ray address ({self.ray_address!r}) needs executor='ray'")
+        if self.object_set not in _ground_truth.OBJECT_SETS:
+            raise BenchError(f"unknown object set {self.object_set!r}; valid: "
+                             f"{', '.join(_ground_truth.OBJECT_SETS)}")
         if self.classifier not in ("fast", "sequential", "joint"):
             raise BenchError(f"classifier must be 'fast', 'sequential' or 'joint', got "
                              f"{self.classifier!r}")

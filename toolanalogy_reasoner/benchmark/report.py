@@ -9,6 +9,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from toolanalogy_reasoner.benchmark.rows import STATUS_OK
+from toolanalogy_reasoner.ground_truth import OBJECT_SETS
 
 __all__ = ["METHOD_COLUMNS", "METHOD_TITLES", "NON_METHOD_KEYS", "PAPER_TABLE", "cell", "checks",
            "column_title", "method_rows", "results_markdown"]
@@ -119,11 +120,16 @@ def column_title(baseline: str, results: Results) -> str:
     return " / ".join(titles) if titles else default
 
 
+def _set_words(cfg: Mapping[str, Any]) -> str:
+    """What the candidates were, in words (``"library objects"``, ``"held-out objects"``)."""
+    return OBJECT_SETS[cfg.get("object_set", "library")][1]
+
+
 def _table(results: Results, details: Mapping[str, Any]) -> list[str]:
     cfg = details["config"]
     lines = ["# ToolAnalogy Gym benchmark", ""]
     lines += [f"Top-n accuracy, mean ± std over {cfg['seeds']} placement seeds, where n is the "
-              "number of library objects the simulated ground truth labels suitable "
+              f"number of {_set_words(cfg)} the simulated ground truth labels suitable "
               f"(>= 50 % of {cfg['gt_seeds']} rollouts with the true object). Our rows are "
               "measured in simulation; the paper's rows are its Table 1 (real robot, real "
               "ground truth)." + (" **Quick run**: reduced counts, not comparable." if

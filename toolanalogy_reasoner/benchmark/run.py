@@ -40,8 +40,9 @@ from toolanalogy_reasoner.discovery import read_model
 from toolanalogy_reasoner.errors import BenchError
 from toolanalogy_reasoner.ground_truth import (
     DEFAULT_STORE,
+    OBJECT_SETS,
     ground_truth,
-    library_objects,
+    task_objects,
     save_ground_truth,
 )
 from toolanalogy_reasoner.jsonable import jsonable
@@ -101,11 +102,12 @@ def _run_task(task: str, config: BenchConfig, out: pathlib.Path, store: str,
     """One task: ``(its results.json rows, its details.json entry)``."""
     t_task = time.perf_counter()
     stage: dict[str, float] = {}
-    say(f"[{task}] ground truth: {len(library_objects(task))} library objects x "
+    words = OBJECT_SETS[config.object_set][1]
+    say(f"[{task}] ground truth: {len(task_objects(task, config.object_set))} {words} x "
         f"{config.gt_seeds} seeds")
     t0 = time.perf_counter()
     gt = ground_truth(task, seeds=config.gt_seeds, store=store, executor=executor,
-                      progress=progress)
+                      progress=progress, role=config.object_set)
     save_ground_truth(gt, out / "gt")
     stage["ground_truth"] = time.perf_counter() - t0
     suitable = gt.names("suitable")
@@ -195,7 +197,7 @@ def rank_method(method: Baseline, name: str, task: str, candidates: Sequence[Too
         method: The method (a baseline, or Ours).
         name: The name it was asked for (``"dino"``; the row's ``baseline``).
         task: Task name.
-        candidates: The library objects.
+        candidates: The candidate objects (the object set the run was given).
         source: The task's source tool.
         suitable: The ground truth's suitable names (``n``).
         seeds: Placement seeds ``0 .. seeds-1``.
