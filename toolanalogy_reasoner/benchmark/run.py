@@ -42,8 +42,8 @@ from toolanalogy_reasoner.ground_truth import (
     DEFAULT_STORE,
     OBJECT_SETS,
     ground_truth,
-    task_objects,
     save_ground_truth,
+    task_objects,
 )
 from toolanalogy_reasoner.jsonable import jsonable
 from toolanalogy_reasoner.sweeps import Executor, executor_for
