@@ -546,3 +546,37 @@ def test_module_docstring_names_the_outputs():
                  "timing.png"):
         assert name in doc
     assert pathlib.Path(bench.__file__).name == "bench.py"
+
+
+def test_an_object_the_scene_cannot_see_is_rejected_and_ranked_last_not_an_error(
+        tmp_path, monkeypatch):
+    from toolanalogy_reasoner.discovery import write_model
+    from toolanalogy_reasoner.perception import PerceptionError
+
+    model = CausalModel("pull", "hockey_stick", "offline", (
+        FeatureRecord("shaft_length", "geometric", "m", True, 1.0, 0.001, (0.3, 0.8)),
+        FeatureRecord("blade_width", "geometric", "m", False, 0.0, 1.0)))
+    path = write_model(model, tmp_path / "pull.json")
+
+    def unseen(obj, task, **_kw):
+        raise PerceptionError(f"the object is not visible from the camera in the {task} scene")
+
+    monkeypatch.setattr(ours, "candidate_scene", unseen)
+    out = ours.AssessJob(str(path), "sequential", False)("pull", "curtain_rod", seed=0)
+    assert out["success"] is False and "error" not in out["metrics"]
+    assessment = ours.Assessment(index=0, **out["metrics"])
+    assert assessment.name == "curtain_rod" and not assessment.suitable
+    assert assessment.explanation.startswith(ours.NOT_OBSERVED)
+    assert "not visible" in assessment.explanation
+    seen = ours.Assessment(index=1, name="hockey_stick", suitable=False, score=-0.2)
+    assert ours.rank_reports([assessment, seen]) == ["hockey_stick", "curtain_rod"]
+    method = ours.OursMethod(path, label="Ours", method="sequential", vlm=False, executor=None)
+    rankings = method._rankings([0], 2, [seen, assessment], 1.0)
+    assert "1 of 2 observations found the object unobservable" in rankings.rankings[0].label
+
+    def broken(obj, task, **_kw):
+        raise RuntimeError("a bug")
+
+    monkeypatch.setattr(ours, "candidate_scene", broken)
+    out = ours.AssessJob(str(path), "sequential", False)("pull", "curtain_rod", seed=0)
+    assert out["metrics"]["error"] == "RuntimeError: a bug"  # other failures stay errors

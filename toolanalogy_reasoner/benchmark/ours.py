@@ -7,7 +7,10 @@ All (seed, candidate) pairs of a task go to the sweep executor at once (:func:`a
 job per observation, so Ours and the rollouts share one process pool; the generated objects of
 the ablation go through the same function. Each job builds the candidate's scene handle
 (:func:`~toolanalogy_reasoner.candidates.candidate_scene`) and hands the Selector only that;
-sensing is realistic unless ``ideal_sensing``.
+sensing is realistic unless ``ideal_sensing``. An object the scene cannot observe or weigh
+(:class:`~toolanalogy_reasoner.perception.PerceptionError`: not visible from the camera, no
+grasp on it) is rejected on that seed and ranks last, as a robot cannot pick what it cannot
+see; the row's label counts such observations. Any other failure leaves the row "not run".
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ from toolanalogy_envs.errors import ToolAnalogyError
 from toolanalogy_envs.tool import Tool
 from toolanalogy_reasoner.baselines.base import Baseline, Ranking, SeedRankings
 from toolanalogy_reasoner.candidates import candidate_scene
-from toolanalogy_reasoner.perception import IDEAL, REALISTIC
+from toolanalogy_reasoner.perception import IDEAL, REALISTIC, PerceptionError
 from toolanalogy_reasoner.pipeline import CandidateReport, Selector
 from toolanalogy_reasoner.ranking import rank_candidates
 from toolanalogy_reasoner.sweeps import (
@@ -39,7 +42,8 @@ from toolanalogy_reasoner.sweeps import (
     WorkerContext,
 )
 
-__all__ = ["Assessment", "AssessJob", "OursMethod", "assess_all", "rank_reports"]
+__all__ = ["NOT_OBSERVED", "Assessment", "AssessJob", "OursMethod", "assess_all",
+           "rank_reports"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -94,6 +98,9 @@ class Assessment:
 
 
 # ----------------------------------------------------------------------------- the jobs
+#: How an assessment starts when the scene could not observe or weigh the object
+#: (:class:`~toolanalogy_reasoner.perception.PerceptionError`): a rejection, ranked last.
+NOT_OBSERVED = "not observed (rejected)"
 _SELECTORS: dict[tuple[str, str, str, bool], Selector] = {}  # one per worker process
 
 
@@ -126,6 +133,11 @@ class AssessJob:
             with candidate_scene(obj, task, sensing=IDEAL if self.ideal_sensing
                                  else REALISTIC) as scene:
                 report = _SELECTORS[key].assess(scene, seed=seed)
+        except PerceptionError as exc:  # the robot cannot see or weigh it, so cannot pick it
+            fields = {"name": obj if isinstance(obj, str) else obj.name,
+                      "explanation": f"{NOT_OBSERVED}: {exc}",
+                      "wall": time.perf_counter() - started}
+            return {"success": False, "unstable": False, "metrics": fields}
         except Exception as exc:  # noqa: BLE001 - reported, never turned into a verdict
             fields = {"error": f"{type(exc).__name__}: {exc}",
                       "traceback": traceback.format_exc(),
@@ -236,6 +248,10 @@ class OursMethod(Baseline):
                   elapsed: float) -> SeedRankings:
         label = (self.label + _vlm_note(results)
                  + f"; {'ideal' if self.ideal_sensing else 'realistic'} sensing")
+        unseen = sum(r.explanation.startswith(NOT_OBSERVED) for r in results)
+        if unseen:
+            label += (f"; {unseen} of {len(results)} observations found the object unobservable "
+                      "(not visible or not measurable), counted as rejected")
         rankings, orders, reports, per_object = [], [], [], []
         for i in range(len(seeds)):
             mine = results[i * n:(i + 1) * n]
