@@ -296,6 +296,10 @@ def test_config_refuses_unknown_tasks_methods_and_bad_counts():
         BenchConfig(classifier="gradient")
     with pytest.raises(BenchError, match="unknown object set 'zoo'.*heldout"):
         BenchConfig(object_set="zoo")
+    from toolanalogy_reasoner.cli import OBJECT_SET_NAMES
+    from toolanalogy_reasoner.ground_truth import OBJECT_SETS
+
+    assert OBJECT_SET_NAMES == tuple(OBJECT_SETS)  # the CLI's --set offers every set
     assert BenchConfig(classifier="joint", executor="ray").to_json()["executor"] == "ray"
 
 

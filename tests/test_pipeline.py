@@ -276,12 +276,12 @@ def test_pull_discovery_finds_shaft_length_angle_and_mass_causal_but_not_blade_w
     # Sequential discovery searches both ends of every feature's range: each side tests its
     # end edit at least, so every feature adds two tools or more, and it stops early where
     # the ends are settled, so it runs fewer tools than the 10-per-feature exhaustive grid.
-    searches = model.meta["procedure"]["searches"]
+    procedure = model.meta["procedure"]
+    searches = procedure["searches"]
     assert set(searches) == {f.name for f in model.features}
     for name, sides in searches.items():
         assert sides["low"]["tested"] and sides["high"]["tested"], name
     assert pull_training.n_tools >= 1 + 2 * len(searches)
-    procedure = model.meta["procedure"]
     exhaustive = 10 * len(searches) * procedure["test"]["max_seeds"]  # 10 edits per feature
     assert procedure["seeds_per_edit"]["total"] < exhaustive / 2
 

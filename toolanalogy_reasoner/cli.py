@@ -24,6 +24,11 @@ __all__ = ["main"]
 # The subcommands import the packages they use inside their functions: importing the envs loads
 # MuJoCo and the robots, and ``toolanalogy --help`` (or a typo) should answer at once.
 
+#: ``--set`` choices of ``gt`` and ``bench``: the keys of
+#: :data:`toolanalogy_reasoner.ground_truth.OBJECT_SETS`, spelled here so the parser needs no
+#: import (a test checks that the two agree).
+OBJECT_SET_NAMES = ("library", "heldout")
+
 
 def _cmd_rollout(args: argparse.Namespace) -> int:
     import toolanalogy_envs as te
@@ -345,7 +350,7 @@ def _add_gt(sub: argparse._SubParsersAction) -> None:
                    help="folder for gt_<task>.json / .md (default: the current folder)")
     p.add_argument("--objects", nargs="+", default=None, metavar="NAME",
                    help="only these objects of the set (default: all of the task)")
-    p.add_argument("--set", default="library", choices=["library", "heldout"],
+    p.add_argument("--set", default="library", choices=OBJECT_SET_NAMES,
                    help="which objects: the library (default) or the held-out set generated "
                    "by toolanalogy_envs.objects.heldout")
     _add_sweep_options(p)
@@ -496,7 +501,7 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--ideal-sensing", action="store_true",
                    help="Ours with exact depth, the simulator's object mask and the privileged "
                    "weighing (default realistic sensing, docs/sensing.md)")
-    p.add_argument("--set", default="library", choices=["library", "heldout"],
+    p.add_argument("--set", default="library", choices=OBJECT_SET_NAMES,
                    help="the candidates: the library objects (default, the paper's Table 1) or "
                    "the held-out set (docs/heldout.md; nothing was tuned on it)")
     _add_sweep_options(p)

@@ -29,7 +29,7 @@ from toolanalogy_envs.tool import Tool
 from toolanalogy_reasoner import counterfactuals, editing
 from toolanalogy_reasoner.benchmark.config import TASKS, BenchConfig
 from toolanalogy_reasoner.benchmark.metrics import rollout_ceiling, seed_disagreement
-from toolanalogy_reasoner.benchmark.ours import NOT_OBSERVED, Assessment, assess_all
+from toolanalogy_reasoner.benchmark.ours import Assessment, assess_all
 from toolanalogy_reasoner.classify.decision import (
     Estimate,
     FeatureRange,
@@ -426,7 +426,7 @@ def _objects(sliders: Sequence[dict[str, float]], outcomes: np.ndarray,
         obj = {"sliders": draw, "outcomes": outcome.tolist(),
                "label": bool(outcome.mean() >= SUITABLE_THRESHOLD), "measured": values,
                "observed": r is not None}
-        if r is not None and (r.error is not None or r.explanation.startswith(NOT_OBSERVED)):
+        if r is not None and (r.error is not None or not r.observed):
             # No inferred values to score: kept out of the from-pixels curve, like a failure.
             obj.update({"suitable": None, "inferred": None, "mass": None, "unchecked": None,
                         "error": r.error or r.explanation})

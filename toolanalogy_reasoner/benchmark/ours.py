@@ -56,6 +56,9 @@ class Assessment:
         suitable, score, explanation, inferred, deciding_feature, mass, hollow_fraction,
             second_opinion, seconds: As in :class:`~toolanalogy_reasoner.pipeline.CandidateReport`.
         unchecked: Causal features the classifier could not check.
+        observed: False when the scene could not observe or weigh the object (a
+            :class:`~toolanalogy_reasoner.perception.PerceptionError`): then it is rejected,
+            its explanation starts with :data:`NOT_OBSERVED` and nothing was inferred.
         wall: Wall time of the assessment in its worker [s].
         error: ``"Type: message"`` when the observation failed, else None.
         traceback: Its traceback, else None.
@@ -70,6 +73,7 @@ class Assessment:
     deciding_feature: str | None = None
     mass: Mapping[str, Any] | None = None
     unchecked: tuple[str, ...] = ()
+    observed: bool = True
     hollow_fraction: float = 0.0
     second_opinion: Mapping[str, Any] | None = None
     seconds: Mapping[str, float] = dataclasses.field(default_factory=dict)
@@ -135,7 +139,7 @@ class AssessJob:
                 report = _SELECTORS[key].assess(scene, seed=seed)
         except PerceptionError as exc:  # the robot cannot see or weigh it, so cannot pick it
             fields = {"name": obj if isinstance(obj, str) else obj.name,
-                      "explanation": f"{NOT_OBSERVED}: {exc}",
+                      "explanation": f"{NOT_OBSERVED}: {exc}", "observed": False,
                       "wall": time.perf_counter() - started}
             return {"success": False, "unstable": False, "metrics": fields}
         except Exception as exc:  # noqa: BLE001 - reported, never turned into a verdict
@@ -248,7 +252,7 @@ class OursMethod(Baseline):
                   elapsed: float) -> SeedRankings:
         label = (self.label + _vlm_note(results)
                  + f"; {'ideal' if self.ideal_sensing else 'realistic'} sensing")
-        unseen = sum(r.explanation.startswith(NOT_OBSERVED) for r in results)
+        unseen = sum(not r.observed for r in results)
         if unseen:
             label += (f"; {unseen} of {len(results)} observations found the object unobservable "
                       "(not visible or not measurable), counted as rejected")

@@ -216,7 +216,7 @@ def _best_plane(
             consider(turned, s0 + np.linspace(-span, span, 9))
         else:
             consider(turned, np.zeros(1))
-    if search_offsets:  # then the offset alone, on a grid a quarter as coarse again
+    if search_offsets:  # then the offset alone, on a grid four times finer
         _, _, _, normal, point = best
         s0 = float((point - centroid) @ normal)
         consider(normal, s0 + np.linspace(-span / 4, span / 4, 9))
