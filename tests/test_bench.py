@@ -554,22 +554,29 @@ def test_module_docstring_names_the_outputs():
 
 def test_an_object_the_scene_cannot_see_is_rejected_and_ranked_last_not_an_error(
         tmp_path, monkeypatch):
+    import dataclasses
+
     from toolanalogy_reasoner.discovery import write_model
-    from toolanalogy_reasoner.perception import PerceptionError
+    from toolanalogy_reasoner.perception import PerceptionError, SimulatedScene
 
     model = CausalModel("pull", "hockey_stick", "offline", (
         FeatureRecord("shaft_length", "geometric", "m", True, 1.0, 0.001, (0.3, 0.8)),
         FeatureRecord("blade_width", "geometric", "m", False, 0.0, 1.0)))
     path = write_model(model, tmp_path / "pull.json")
 
-    def unseen(obj, task, **_kw):
-        raise PerceptionError(f"the object is not visible from the camera in the {task} scene")
+    class NoReturn(SimulatedScene):  # a black object: no depth return where it stands
+        def capture(self, seed, camera, *, where="task", frames=1):
+            f = super().capture(seed, camera, where=where, frames=frames)
+            ahead = (f.reference > 0) & (f.depth > 0) & (f.depth < f.reference - 0.004)
+            return dataclasses.replace(f, depth=np.where(ahead, 0.0, f.depth))
 
-    monkeypatch.setattr(ours, "candidate_scene", unseen)
+    monkeypatch.setattr(ours, "candidate_scene",
+                        lambda obj, task, sensing: NoReturn(obj, task, sensing=sensing))
     out = ours.AssessJob(str(path), "sequential", False)("pull", "curtain_rod", seed=0)
-    assert out["success"] is False and "error" not in out["metrics"]
+    assert out["success"] is False and out["metrics"].get("error") is None
     assessment = ours.Assessment(index=0, **out["metrics"])
     assert assessment.name == "curtain_rod" and not assessment.suitable
+    assert not assessment.observed and assessment.inferred == {}
     assert assessment.explanation.startswith(ours.NOT_OBSERVED)
     assert "not visible" in assessment.explanation
     seen = ours.Assessment(index=1, name="hockey_stick", suitable=False, score=-0.2)
@@ -578,9 +585,10 @@ def test_an_object_the_scene_cannot_see_is_rejected_and_ranked_last_not_an_error
     rankings = method._rankings([0], 2, [seen, assessment], 1.0)
     assert "1 of 2 observations found the object unobservable" in rankings.rankings[0].label
 
-    def broken(obj, task, **_kw):
-        raise RuntimeError("a bug")
+    for failure in (RuntimeError("a bug"), PerceptionError("n_points must be >= 1")):
+        def broken(obj, task, exc=failure, **_kw):
+            raise exc
 
-    monkeypatch.setattr(ours, "candidate_scene", broken)
-    out = ours.AssessJob(str(path), "sequential", False)("pull", "curtain_rod", seed=0)
-    assert out["metrics"]["error"] == "RuntimeError: a bug"  # other failures stay errors
+        monkeypatch.setattr(ours, "candidate_scene", broken)
+        out = ours.AssessJob(str(path), "sequential", False)("pull", "curtain_rod", seed=0)
+        assert out["metrics"]["error"] == f"{type(failure).__name__}: {failure}"  # errors stay

@@ -178,6 +178,7 @@ class ToolEnv(gym.Env, EzPickle):
         self._unstable = False
         self._bind_model()
         self.action_space = self._make_action_space()
+        self._action_shape = self.action_space.shape  # read every step; Box.shape is a property
         self.observation_space = self._make_observation_space()
 
     def _bind_model(self) -> None:
@@ -388,14 +389,14 @@ class ToolEnv(gym.Env, EzPickle):
 
     def step(self, action):
         action = np.asarray(action, dtype=np.float64)
-        if action.shape != self.action_space.shape:
+        if action.shape != self._action_shape:
             from toolanalogy_envs.errors import ToolAnalogyError
 
             raise ToolAnalogyError(
                 f"action has shape {action.shape}, expected {self.action_space.shape}"
             )
         if not self._unstable:
-            self._apply_action(np.clip(action, -1.0, 1.0))
+            self._apply_action(np.minimum(np.maximum(action, -1.0), 1.0))  # np.clip, cheaper
             self.physics_step(self.frame_skip)
         evaluation = self._evaluate()
         terms = self._reward_terms(evaluation)
@@ -516,7 +517,7 @@ class ToolEnv(gym.Env, EzPickle):
         if self._tool_features is not None:
             parts.append(self._tool_features)
         obs = np.concatenate(parts)
-        if not np.isfinite(obs).all():  # only after a blow-up; keep observations finite
+        if not np.isfinite(obs.sum()):  # only after a blow-up (or overflow); keep obs finite
             obs = np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0)
         return obs
 

@@ -190,6 +190,8 @@ class PandaToolEnv(ToolEnv):
         )
         self._jac = np.zeros((6, m.nv))
         self._err6 = np.zeros(6)
+        self._gram = np.zeros((6, 6))
+        self._sol6 = np.zeros(6)
         self._quat_tmp = np.zeros(4)
         self._quat_tmp2 = np.zeros(4)
         self._quat_obs = np.zeros(4)
@@ -243,8 +245,8 @@ class PandaToolEnv(ToolEnv):
         self.set_arm_target(self._dls_step(pos, self._target_quat))
         # Rate-limit the gripper like a real hand (full stroke in 0.4 s): a slammed command lets
         # the 100 N servo drive the fingertips into a thin handle within one control step.
-        max_change = self.frame_skip * self.model.opt.timestep / _GRIPPER_STROKE_TIME
-        wanted = (action[6] + 1.0) / 2.0
+        max_change = self.frame_skip * float(self.model.opt.timestep) / _GRIPPER_STROKE_TIME
+        wanted = (float(action[6]) + 1.0) / 2.0
         self._grip_cmd += min(max(wanted - self._grip_cmd, -max_change), max_change)
         self.set_gripper(self._grip_cmd)
 
@@ -262,10 +264,14 @@ class PandaToolEnv(ToolEnv):
         err = self._err6
         err[:3] = pos - d.site_xpos[self._tcp]
         mujoco.mju_quat2Vel(err[3:], err_q, 1.0)
-        gram = jac @ jac.T
-        gram.flat[::7] += damping**2
-        dq = jac.T @ np.linalg.solve(gram, err)
-        return d.qpos[self._arm_q] + dq
+        # (J J^T + damping^2 I) x = err by MuJoCo's in-place Cholesky: a few microseconds less
+        # than np.linalg.solve, which matters at one call per control step.
+        gram = self._gram
+        np.dot(jac, jac.T, out=gram)
+        gram.ravel()[::7] += damping**2
+        mujoco.mju_cholFactor(gram, 0.0)
+        mujoco.mju_cholSolve(self._sol6, gram, err)
+        return d.qpos[self._arm_q] + jac.T @ self._sol6
 
     # ------------------------------------------------------------------ low-level API (skills)
     def set_arm_target(self, q: np.ndarray) -> None:

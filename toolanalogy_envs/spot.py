@@ -388,8 +388,9 @@ class SpotToolEnv(ToolEnv):
         return gym.spaces.Box(-1.0, 1.0, shape=(7,), dtype=np.float32)
 
     def _apply_action(self, action: np.ndarray) -> None:
-        self._arm_target = np.clip(self._arm_target + _ARM_STEP * action[:6], self._arm_lo[:6],
-                                   self._arm_hi[:6])
+        self._arm_target = np.minimum(
+            np.maximum(self._arm_target + _ARM_STEP * action[:6], self._arm_lo[:6]),
+            self._arm_hi[:6])
         self.set_arm_target(self._arm_target)
         self.set_gripper((action[6] + 1.0) / 2.0)
 
@@ -404,11 +405,12 @@ class SpotToolEnv(ToolEnv):
         q = np.asarray(q, dtype=float).copy()
         if gravity_compensation:
             q += self.data.qfrc_bias[self._arm_vadr[:6]] / self._arm_kp[:6]
-        self.data.ctrl[self._arm_act[:6]] = np.clip(q, self._arm_lo[:6], self._arm_hi[:6])
+        self.data.ctrl[self._arm_act[:6]] = np.minimum(np.maximum(q, self._arm_lo[:6]),
+                                                       self._arm_hi[:6])
 
     def set_gripper(self, opening: float) -> None:
         """Gripper command: 0 closes, 1 opens fully."""
-        self.data.ctrl[self._arm_act[6]] = GRIPPER_OPEN * float(np.clip(opening, 0.0, 1.0))
+        self.data.ctrl[self._arm_act[6]] = GRIPPER_OPEN * min(max(float(opening), 0.0), 1.0)
 
     def arm_qpos(self) -> np.ndarray:
         """Arm joint angles (7,) [rad]: sh0, sh1, el0, el1, wr0, wr1, f1x."""
@@ -434,7 +436,7 @@ class SpotToolEnv(ToolEnv):
 
     def body_tilt(self) -> float:
         """Angle [rad] between the body's z axis and the world vertical."""
-        return float(np.arccos(np.clip(self.data.xmat[self._body][8], -1.0, 1.0)))
+        return float(np.arccos(min(max(float(self.data.xmat[self._body, 8]), -1.0), 1.0)))
 
     def foot_contacts(self, geoms: np.ndarray) -> np.ndarray:
         """Per foot (4,) bool, FL FR HL HR: does the foot touch any geom in ``geoms``?"""

@@ -242,6 +242,7 @@ class ToolPullEnv(PandaToolEnv):
         self._finger_set = np.asarray(self.finger_geom_ids)
         self._tool_set = np.asarray(self.tool_geom_ids)
         self._puck_start = np.zeros(3)
+        self._puck_start_radius = 0.0
         self._held_ever = False
         self._held_since = np.inf
         self._last_held_check = -np.inf
@@ -259,6 +260,7 @@ class ToolPullEnv(PandaToolEnv):
         self.data.qvel[self._puck_vadr:self._puck_vadr + 6] = 0.0
         self.place_tool(tool_xy, lay.tool_yaw, 0.0, anchor=self.near_end_anchor(lay.tool_yaw))
         self._puck_start = np.array([puck_xy[0], puck_xy[1], lay.puck_half_height])
+        self._puck_start_radius = float(np.hypot(*self._puck_start[:2]))
         self._held_ever = False
         self._held_since = np.inf
         self._last_held_check = -np.inf
@@ -310,10 +312,10 @@ class ToolPullEnv(PandaToolEnv):
 
     def behind_puck_point(self) -> np.ndarray:
         """Point (3,) [m] behind the puck, away from the robot, where the contact should go."""
-        pos, _ = self.puck_pose()
-        radial = pos[:2] / max(np.linalg.norm(pos[:2]), 1e-9)
-        xy = pos[:2] + radial * (self.layout.puck_radius + 0.02)
-        return np.array([xy[0], xy[1], pos[2]])
+        q, a = self.data.qpos, self._puck_qadr  # the reward asks every step: scalar math
+        x, y, z = float(q[a]), float(q[a + 1]), float(q[a + 2])
+        scale = 1.0 + (self.layout.puck_radius + 0.02) / max(math.sqrt(x * x + y * y), 1e-9)
+        return np.array([x * scale, y * scale, z])
 
     def _task_obs(self) -> np.ndarray:
         pos, quat = self.puck_pose()
@@ -321,10 +323,11 @@ class ToolPullEnv(PandaToolEnv):
         return np.concatenate([pos, quat, vel])
 
     def _evaluate(self) -> dict[str, Any]:
-        pos, _ = self.puck_pose()
+        pos = self.data.qpos[self._puck_qadr:self._puck_qadr + 3]  # a view: read, not kept
         radius = float(np.hypot(pos[0], pos[1]))
-        start_radius = float(np.hypot(*self._puck_start[:2]))
-        displacement = float(np.linalg.norm(pos[:2] - self._puck_start[:2]))
+        start_radius = self._puck_start_radius
+        moved = pos[:2] - self._puck_start[:2]
+        displacement = float(np.sqrt(moved @ moved))  # np.linalg.norm's own formula
         held = self._held_ever
         in_reach = radius <= self.reach_radius
         tool_z = self.data.xpos[self._tool_body][2]

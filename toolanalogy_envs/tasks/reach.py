@@ -439,7 +439,7 @@ class ToolReachEnv(SpotToolEnv):
 
     def platform_tilt(self) -> float:
         """Angle [rad] between the platform's z axis and the world vertical."""
-        return float(np.arccos(np.clip(self.data.xmat[self._tool_body][8], -1.0, 1.0)))
+        return float(np.arccos(min(max(float(self.data.xmat[self._tool_body, 8]), -1.0), 1.0)))
 
     def platform_front_gap(self) -> float:
         """How far [m] the platform's foremost point stays in front of the shelf's front."""

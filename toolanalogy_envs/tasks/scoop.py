@@ -472,7 +472,7 @@ class ToolScoopEnv(PandaToolEnv):
             "candies_in_gripper": int(np.count_nonzero(on_robot)),
             "candies_spilled": int(np.count_nonzero(spilled)),
             "highest_candy_above_rim": float(bottom_above_rim.max()),
-            "mean_candy_offset": pos.mean(axis=0) - self._bowl_pos,
+            "mean_candy_offset": np.add.reduce(pos, axis=0) / n - self._bowl_pos,  # = mean
             "_fractions": (above / n, n_on_tool / n, n_scooped / n),
         }
 

@@ -7,10 +7,10 @@ All (seed, candidate) pairs of a task go to the sweep executor at once (:func:`a
 job per observation, so Ours and the rollouts share one process pool; the generated objects of
 the ablation go through the same function. Each job builds the candidate's scene handle
 (:func:`~toolanalogy_reasoner.candidates.candidate_scene`) and hands the Selector only that;
-sensing is realistic unless ``ideal_sensing``. An object the scene cannot observe or weigh
-(:class:`~toolanalogy_reasoner.perception.PerceptionError`: not visible from the camera, no
-grasp on it) is rejected on that seed and ranks last, as a robot cannot pick what it cannot
-see; the row's label counts such observations. Any other failure leaves the row "not run".
+sensing is realistic unless ``ideal_sensing``. An object the scene's camera does not see
+(:class:`~toolanalogy_reasoner.perception.ObjectNotObservedError`) is reported by the Selector as
+not observed: rejected on that seed and ranked last, as a robot cannot pick what it cannot see;
+the row's label counts such observations. Any other failure leaves the row "not run".
 """
 
 from __future__ import annotations
@@ -31,8 +31,9 @@ from toolanalogy_envs.errors import ToolAnalogyError
 from toolanalogy_envs.tool import Tool
 from toolanalogy_reasoner.baselines.base import Baseline, Ranking, SeedRankings
 from toolanalogy_reasoner.candidates import candidate_scene
-from toolanalogy_reasoner.perception import IDEAL, REALISTIC, PerceptionError
+from toolanalogy_reasoner.perception import IDEAL, REALISTIC
 from toolanalogy_reasoner.pipeline import CandidateReport, Selector
+from toolanalogy_reasoner.pipeline.results import NOT_OBSERVED
 from toolanalogy_reasoner.ranking import rank_candidates
 from toolanalogy_reasoner.sweeps import (
     Executor,
@@ -56,9 +57,10 @@ class Assessment:
         suitable, score, explanation, inferred, deciding_feature, mass, hollow_fraction,
             second_opinion, seconds: As in :class:`~toolanalogy_reasoner.pipeline.CandidateReport`.
         unchecked: Causal features the classifier could not check.
-        observed: False when the scene could not observe or weigh the object (a
-            :class:`~toolanalogy_reasoner.perception.PerceptionError`): then it is rejected,
-            its explanation starts with :data:`NOT_OBSERVED` and nothing was inferred.
+        observed: False when the scene's camera did not see the object (the report's
+            ``observed``): then it is rejected, its explanation starts with
+            :data:`~toolanalogy_reasoner.pipeline.results.NOT_OBSERVED` and nothing was
+            inferred.
         wall: Wall time of the assessment in its worker [s].
         error: ``"Type: message"`` when the observation failed, else None.
         traceback: Its traceback, else None.
@@ -88,8 +90,9 @@ class Assessment:
                    score=float(report.score), explanation=report.explanation,
                    inferred={k: float(v) for k, v in report.inferred.items()},
                    deciding_feature=report.deciding_feature, mass=report.mass,
-                   unchecked=tuple(str(u) for u in report.classification.unchecked),
-                   hollow_fraction=float(report.hollow_fraction),
+                   unchecked=tuple(str(u) for u in report.classification.unchecked)
+                   if report.classification is not None else (),
+                   observed=bool(report.observed), hollow_fraction=float(report.hollow_fraction),
                    second_opinion=report.second_opinion,
                    seconds={k: float(v) for k, v in report.seconds.items()}, wall=wall)
 
@@ -102,9 +105,6 @@ class Assessment:
 
 
 # ----------------------------------------------------------------------------- the jobs
-#: How an assessment starts when the scene could not observe or weigh the object
-#: (:class:`~toolanalogy_reasoner.perception.PerceptionError`): a rejection, ranked last.
-NOT_OBSERVED = "not observed (rejected)"
 _SELECTORS: dict[tuple[str, str, str, bool], Selector] = {}  # one per worker process
 
 
@@ -137,11 +137,6 @@ class AssessJob:
             with candidate_scene(obj, task, sensing=IDEAL if self.ideal_sensing
                                  else REALISTIC) as scene:
                 report = _SELECTORS[key].assess(scene, seed=seed)
-        except PerceptionError as exc:  # the robot cannot see or weigh it, so cannot pick it
-            fields = {"name": obj if isinstance(obj, str) else obj.name,
-                      "explanation": f"{NOT_OBSERVED}: {exc}", "observed": False,
-                      "wall": time.perf_counter() - started}
-            return {"success": False, "unstable": False, "metrics": fields}
         except Exception as exc:  # noqa: BLE001 - reported, never turned into a verdict
             fields = {"error": f"{type(exc).__name__}: {exc}",
                       "traceback": traceback.format_exc(),

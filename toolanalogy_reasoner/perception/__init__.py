@@ -27,6 +27,7 @@ from toolanalogy_reasoner.perception.completion import SymmetryCompletion, compl
 from toolanalogy_reasoner.perception.mass import MassEstimate, estimate_mass
 from toolanalogy_reasoner.perception.observe import (
     CameraPose,
+    ObjectNotObservedError,
     Observation,
     PerceptionError,
     observe,
@@ -58,6 +59,7 @@ __all__ = [
     "SimulatedScene",
     "TorqueNoise",
     "MassEstimate",
+    "ObjectNotObservedError",
     "Observation",
     "PerceptionError",
     "SymmetryCompletion",

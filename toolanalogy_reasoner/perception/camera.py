@@ -14,13 +14,21 @@ import numpy as np
 
 from toolanalogy_reasoner.errors import ReasonerError
 
-__all__ = ["CameraPose", "DepthFrame", "PerceptionError"]
+__all__ = ["CameraPose", "DepthFrame", "ObjectNotObservedError", "PerceptionError"]
 
 _CLOSEUP_FOVY = 45.0  # [deg] vertical field of view of the close-up camera
 
 
 class PerceptionError(ReasonerError, ValueError):
     """The object cannot be observed or measured as asked (not visible, not graspable...)."""
+
+
+class ObjectNotObservedError(PerceptionError):
+    """The scene's camera did not see the object (nothing of it stood out in any view).
+
+    A fact about the candidate in its scene, not a bad argument: the Selector reports such a
+    candidate as not observed and rejects it, since a robot cannot pick what it cannot see.
+    """
 
 
 @dataclasses.dataclass(frozen=True)

@@ -54,6 +54,7 @@ from toolanalogy_reasoner.perception.camera import (
     _CLOSEUP_FOVY,
     CameraPose,
     DepthFrame,
+    ObjectNotObservedError,
     PerceptionError,
 )
 from toolanalogy_reasoner.perception.segment import segment_candidate
@@ -62,8 +63,8 @@ from toolanalogy_reasoner.perception.sensors import IDEAL, Sensing
 if TYPE_CHECKING:
     from toolanalogy_reasoner.perception.scene import CandidateScene
 
-__all__ = ["CameraPose", "Observation", "PerceptionError", "observe", "observe_env",
-           "observe_object"]
+__all__ = ["CameraPose", "ObjectNotObservedError", "Observation", "PerceptionError", "observe",
+           "observe_env", "observe_object"]
 
 _START_DISTANCE = 0.4  # [m] first close-up distance from the object's centroid
 _MAX_DISTANCE = 6.0  # [m] farthest close-up distance tried
@@ -129,7 +130,8 @@ def observe(
         The :class:`Observation`, points (n_points, 3) [m] in the world frame.
 
     Raises:
-        PerceptionError: If the object is not visible, or on bad arguments.
+        ObjectNotObservedError: If the object is not visible (a :class:`PerceptionError`).
+        PerceptionError: On bad arguments.
         UnknownNameError: On an unknown camera name.
     """
     if n_points is not None and n_points < 1:
@@ -154,7 +156,7 @@ def observe(
     frame, mask, support = look.close_up() if camera is None else look.shot(camera)
     n_visible = int(mask.sum())
     if n_visible == 0:
-        raise PerceptionError(
+        raise ObjectNotObservedError(
             f"the object is not visible from the camera in the {scene.task} scene (seed "
             f"{seed}); use another camera or pose"
         )
@@ -242,7 +244,7 @@ class _Looker:
         fixed = self.scene.fixed_camera(self.where)
         frame, mask, _ = self.shot(fixed, frames=_SEARCH_FRAMES)
         if not mask.any():
-            raise PerceptionError(
+            raise ObjectNotObservedError(
                 f"the object is not visible from the task camera {fixed!r}, so it cannot be "
                 "framed; pass camera=<a CameraPose> that sees it"
             )

@@ -16,7 +16,11 @@ from toolanalogy_reasoner.discovery import CausalModel
 from toolanalogy_reasoner.jsonable import finite_or_none
 from toolanalogy_reasoner.suggest import Suggestion
 
-__all__ = ["CandidateReport", "ExecutionAttempt", "Selection", "TrainResult"]
+__all__ = ["NOT_OBSERVED", "CandidateReport", "ExecutionAttempt", "Selection", "TrainResult"]
+
+#: How the explanation of a candidate starts when its scene's camera did not see it
+#: (:class:`~toolanalogy_reasoner.perception.ObjectNotObservedError`): a rejection, ranked last.
+NOT_OBSERVED = "not observed (rejected)"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -44,9 +48,12 @@ class CandidateReport:
         mass: The torque-based mass estimate [kg] and its flags (JSON), or None.
         keypoints: Transferred keypoints ``{name: (3,)}`` [m] in the observation's (world)
             frame.
-        classification: The Chamfer classifier's full result.
+        classification: The Chamfer classifier's full result (None when not observed).
         observation_seed: Seed of the scene the object was observed in.
         seconds: Wall time per stage [s] (``observe``, ``classify``, ``weigh``, ``vlm``).
+        observed: False when the scene's camera did not see the object: it is then rejected
+            with the score ``-inf`` (ranked last), nothing was inferred and its explanation
+            starts with :data:`NOT_OBSERVED`.
     """
 
     name: str
@@ -60,9 +67,27 @@ class CandidateReport:
     second_opinion: Mapping[str, Any] | None
     mass: Mapping[str, Any] | None
     keypoints: Mapping[str, np.ndarray]
-    classification: Classification
+    classification: Classification | None
     observation_seed: int
     seconds: Mapping[str, float]
+    observed: bool = True
+
+    @classmethod
+    def not_observed(cls, name: str, why: str, *, seed: int,
+                     seconds: Mapping[str, float]) -> CandidateReport:
+        """The report of a candidate the scene's camera did not see: rejected, ranked last.
+
+        Args:
+            name: The candidate's display name.
+            why: What the observation said (the error's message).
+            seed: The scene seed it was looked for in.
+            seconds: Wall time per stage [s] spent on it.
+        """
+        return cls(name=name, suitable=False, score=float("-inf"),
+                   explanation=f"{NOT_OBSERVED}: {why}", inferred={}, deciding_feature=None,
+                   chamfer=float("nan"), hollow_fraction=0.0, second_opinion=None, mass=None,
+                   keypoints={}, classification=None, observation_seed=int(seed),
+                   seconds=dict(seconds), observed=False)
 
     def to_json(self, *, full: bool = False) -> dict[str, Any]:
         """``{name, suitable, score, explanation, inferred}``; ``full`` adds the details."""
@@ -71,7 +96,8 @@ class CandidateReport:
                                "explanation": self.explanation,
                                "inferred": {k: float(v) for k, v in self.inferred.items()}}
         if full:
-            out.update({"deciding_feature": self.deciding_feature, "chamfer": self.chamfer,
+            out.update({"observed": self.observed, "deciding_feature": self.deciding_feature,
+                        "chamfer": finite_or_none(self.chamfer),
                         "hollow_fraction": self.hollow_fraction,
                         "second_opinion": self.second_opinion, "mass": self.mass,
                         "keypoints": {k: np.asarray(v).round(4).tolist()

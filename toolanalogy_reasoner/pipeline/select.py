@@ -55,6 +55,7 @@ from toolanalogy_reasoner.perception import (
     IDEAL,
     REALISTIC,
     CandidateScene,
+    ObjectNotObservedError,
     Observation,
     Sensing,
     complete_symmetric,
@@ -325,7 +326,8 @@ class Selector:
             name: Display name (default the handle's label).
 
         Returns:
-            The :class:`CandidateReport`.
+            The :class:`CandidateReport`; a candidate the camera did not see is reported as
+            not observed (rejected, ranked last) rather than raised.
 
         Raises:
             PipelineError: ``scene`` is not a scene handle (a Tool or a name: build a handle).
@@ -338,7 +340,11 @@ class Selector:
         seconds: dict[str, float] = {}
         t0 = time.perf_counter()
         name = name or scene.label
-        obs = observe(scene, seed=seed, n_points=self.n_points)
+        try:
+            obs = observe(scene, seed=seed, n_points=self.n_points)
+        except ObjectNotObservedError as exc:
+            seconds["observe"] = time.perf_counter() - t0
+            return CandidateReport.not_observed(name, str(exc), seed=seed, seconds=seconds)
         cloud = complete_symmetric(obs).points if self.complete else obs.points
         seconds["observe"] = time.perf_counter() - t0
         t0 = time.perf_counter()
