@@ -5,7 +5,8 @@ Prints, per registered env:
     (target: overhead <= 1.15x);
   * the build time of an env for a new tool: cold (its convex hulls not yet cached, CoACD runs)
     and warm (hulls cached; target <= 15 ms);
-  * the wall time of one skill rollout (targets: pull <= 0.5 s, scoop and reach <= 1 s);
+  * the wall time of one skill rollout (targets: pull <= 0.5 s, scoop and reach <= 1 s), and its
+    CPU time over the CPU time of its own ``mj_step`` calls (target <= 1.2x);
   * for RL: a tool change at reset (a tool distribution), first use (spec + compile) and from
     the model cache, beside the warm gym.make build of the first table; the reset cost of
     each start mode; vector-env throughput (env steps/s) with N sync and async sub-envs.
@@ -30,8 +31,9 @@ def _step_overhead(env_id: str, steps: int, blocks: int = 7) -> tuple[float, flo
     """Per control step: env.step time, raw mj_step x frame_skip time, and their ratio.
 
     Both replay the same physics (same reset, zero action, so the same actuator targets), in
-    interleaved blocks; the fastest block of each is kept, which filters out the noise of a
-    shared machine.
+    interleaved blocks; the fastest block of each is kept. Times are this thread's CPU time
+    (``time.thread_time``), so time the scheduler gives other jobs on a shared machine is not
+    counted in either.
     """
     import gymnasium as gym
     import mujoco
@@ -42,19 +44,19 @@ def _step_overhead(env_id: str, steps: int, blocks: int = 7) -> tuple[float, flo
     env_best = raw_best = np.inf
     for _ in range(blocks):
         env.reset(seed=0)
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         for _ in range(per_block):
             env.step(action)
-        env_best = min(env_best, (time.perf_counter() - t0) / per_block)
+        env_best = min(env_best, (time.thread_time() - t0) / per_block)
         env.reset(seed=0)
         env.step(action)  # the same targets as the env run
         model, data = env.model, env.data
         env.reset(seed=0)
         n = per_block * env.frame_skip
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         for _ in range(n):
             mujoco.mj_step(model, data)
-        raw_best = min(raw_best, (time.perf_counter() - t0) / per_block)
+        raw_best = min(raw_best, (time.thread_time() - t0) / per_block)
     env.close()
     return env_best, raw_best, env_best / raw_best
 
@@ -107,16 +109,34 @@ def _build_times(env_id: str, repeats: int) -> tuple[float, float]:
     return cold, statistics.median(warm)
 
 
-def _rollout_time(env_id: str, n: int) -> tuple[float, float]:
+def _rollout_time(env_id: str, n: int) -> tuple[float, float, float]:
+    """Median rollout wall time [s], success rate, and the rollouts' CPU time over the CPU
+    time of their ``mj_step`` calls (the skill's own work on top of the physics)."""
+    import mujoco
+
     import toolanalogy_envs as te
 
     te.rollout(env_id, seed=100)  # build and warm up
-    times, wins = [], 0
-    for seed in range(n):
-        result = te.rollout(env_id, seed=seed)
-        times.append(result.wall_time)
-        wins += result.success
-    return statistics.median(times), wins / n
+    times, wins, cpu, physics = [], 0, 0.0, 0.0
+    step = mujoco.mj_step
+
+    def timed_step(*args):  # the rollout's physics, timed where it is called
+        nonlocal physics
+        t0 = time.thread_time()
+        step(*args)
+        physics += time.thread_time() - t0
+
+    mujoco.mj_step = timed_step
+    try:
+        for seed in range(n):
+            t0 = time.thread_time()
+            result = te.rollout(env_id, seed=seed)
+            cpu += time.thread_time() - t0
+            times.append(result.wall_time)
+            wins += result.success
+    finally:
+        mujoco.mj_step = step
+    return statistics.median(times), wins / n, cpu / physics
 
 
 def _second_tool(env_id: str) -> str:
@@ -205,19 +225,21 @@ def main(argv: list[str] | None = None) -> None:
     print(
         f"{'env':14s} {'step [us]':>10s} {'raw [us]':>9s} {'overhead':>9s} "
         f"{'build cold [ms]':>16s} "
-        f"{'build warm [ms]':>16s} {'rollout [s]':>12s} {'success':>8s}"
+        f"{'build warm [ms]':>16s} {'rollout [s]':>12s} {'success':>8s} {'rollout/physics':>16s}"
     )
     for env_id in [e for e in args.envs.split(",") if e]:
         step, raw, ratio = _step_overhead(env_id, args.steps)
         cold, warm = _build_times(env_id, args.builds)
-        roll, rate = _rollout_time(env_id, args.rollouts)
+        roll, rate, over_physics = _rollout_time(env_id, args.rollouts)
         print(
             f"{env_id:14s} {step * 1e6:10.0f} {raw * 1e6:9.0f} {ratio:8.2f}x {cold * 1e3:16.1f} "
-            f"{warm * 1e3:16.1f} {roll:12.2f} {rate:8.0%}",
+            f"{warm * 1e3:16.1f} {roll:12.2f} {rate:8.0%} {over_physics:15.2f}x",
             flush=True,
         )
     print(
-        "targets: overhead <= 1.15x; warm build <= 15 ms; rollout <= 0.5 s (pull), <= 1 s (others)"
+        "targets: overhead <= 1.15x; warm build <= 15 ms; rollout <= 0.5 s (pull), <= 1 s "
+        "(others); rollout CPU <= 1.2x its mj_step CPU\n(step and raw: CPU time per control "
+        "step; rollout: median wall time; rollout/physics: CPU time over mj_step's CPU time)"
     )
     env_ids = [e for e in args.envs.split(",") if e]
     if args.rebuilds > 0:

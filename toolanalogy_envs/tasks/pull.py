@@ -293,7 +293,7 @@ class ToolPullEnv(PandaToolEnv):
         tool_first = self.is_tool_geom[pairs[:, 0]]
         tool_second = self.is_tool_geom[pairs[:, 1]]
         other = np.where(tool_first, pairs[:, 1], pairs[:, 0])[tool_first ^ tool_second]
-        if np.any(other == self.table_geom):
+        if (other == self.table_geom).any():  # the method: np.any's wrapper costs more
             return False
         bodies = self.model.geom_bodyid[other[self.is_finger_geom[other]]]
         return len(set(bodies.tolist())) == 2

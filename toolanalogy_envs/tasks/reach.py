@@ -451,7 +451,7 @@ class ToolReachEnv(SpotToolEnv):
     def _task_obs(self) -> np.ndarray:
         pos, quat = self.target_pose()
         grasp, _ = self.grasp_pose()
-        top = self.tool_keypoints_world()[self._top_keypoint]
+        top = self._keypoints_world_array()[self._kp_names.index(self._top_keypoint)]
         feet = self.front_feet_on_platform().astype(float)
         return np.concatenate([pos, quat, pos - grasp, top, feet,
                                [self.body_tilt(), self.platform_tilt()]])
@@ -460,13 +460,15 @@ class ToolReachEnv(SpotToolEnv):
         lay = self.layout
         target, _ = self.target_pose()
         grasp, _ = self.grasp_pose()
-        distance = float(np.linalg.norm(target - grasp))
+        to_target = target - grasp
+        distance = float(np.sqrt(to_target @ to_target))  # np.linalg.norm's formula, cheaper
         tilt = self.body_tilt()
         front_on_tool = self.front_feet_on_platform()
         feet_z = self.data.geom_xpos[self.foot_geom_ids[:2], 2] - 0.036
         upright = tilt <= lay.max_tilt
         on_shelf = target[2] > lay.board_top
         shoulder = self.data.xpos[self._shoulder_body]
+        moved = target - self._target_start
         out = {
             "is_success": bool(distance <= lay.success_distance and upright
                                and front_on_tool.all() and on_shelf),
@@ -474,13 +476,13 @@ class ToolReachEnv(SpotToolEnv):
             "body_tilt": tilt,  # [rad]
             "upright": bool(upright),
             "front_feet_on_platform": int(front_on_tool.sum()),
-            "front_feet_height": float(feet_z.mean()),  # [m] soles of FL, FR above the floor
+            "front_feet_height": float(feet_z[0] + feet_z[1]) / 2.0,  # [m] soles of FL, FR
             "body_height": float(self.data.xpos[self._body][2]),  # [m]
             "shoulder_height": float(shoulder[2]),  # [m]
             "platform_tilt": self.platform_tilt(),  # [rad]
             "platform_front_gap": self.platform_front_gap(),  # [m] short of the shelf front
             "target_on_shelf": bool(on_shelf),
-            "target_displacement": float(np.linalg.norm(target - self._target_start)),  # [m]
+            "target_displacement": float(np.sqrt(moved @ moved)),  # [m]
             "failed": bool(tilt > lay.fallen_tilt),
         }
         out.update(self.placement)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 from typing import Any, ClassVar
 
 import mujoco
@@ -490,12 +491,14 @@ class ToolScoopEnv(PandaToolEnv):
 
     def _reward_terms(self, evaluation: dict[str, Any]) -> dict[str, float]:
         w = self.reward_weights
-        kps = self.tool_keypoints_world()
-        tcp, _ = self.tcp_pose()
+        kps = self._keypoints_world_array()  # every step: no dict, no copies
+        grasp, contact = kps[self._obs_kp[0]], kps[self._obs_kp[1]]
+        to_grasp = self.data.site_xpos[self._tcp] - grasp
+        to_bowl = contact[:2] - self._bowl_pos[:2]
         grasped = self._grasped()
-        carry = float(np.linalg.norm(kps["contact"][:2] - self._bowl_pos[:2]))
+        carry = math.sqrt(to_bowl @ to_bowl)
         return {
-            "reach": -w.reach * float(np.linalg.norm(tcp - kps["grasp"])),
+            "reach": -w.reach * math.sqrt(to_grasp @ to_grasp),
             "grasp": w.grasp * float(grasped),
             "carry": -w.carry * carry * float(grasped),
             "lifted": w.lifted * float(min(evaluation["candies_scooped"], 5)),
