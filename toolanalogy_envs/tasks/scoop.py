@@ -449,8 +449,11 @@ class ToolScoopEnv(PandaToolEnv):
         pos = d.xpos[self._candy_body]  # (n, 3), a copy (fancy indexing)
         bottom_above_rim = pos[:, 2] - (lay.candy_radius + self.rim_height)
         on_tool, on_robot = self._candy_contacts()
-        scooped = (bottom_above_rim >= lay.success_margin) & on_tool & ~on_robot
-        if scooped.any():  # rests on the tool: moves with the tool point under it
+        n_on_tool = int(np.count_nonzero(on_tool))
+        # Nothing on the tool (most steps): nothing is scooped; skip the per-candy tests.
+        scooped = ((bottom_above_rim >= lay.success_margin) & on_tool & ~on_robot if n_on_tool
+                   else on_tool)
+        if n_on_tool and scooped.any():  # rests on the tool: moves with the tool point under it
             idx = np.flatnonzero(scooped)
             tool_origin, tool_rot = self.tool_pose()
             tq = self._tool_vadr
@@ -464,7 +467,7 @@ class ToolScoopEnv(PandaToolEnv):
         spilled = outside & (pos[:, 2] < self.rim_height)
         n = lay.candy_count
         above = int(np.count_nonzero(bottom_above_rim > 0))
-        n_on_tool, n_scooped = int(np.count_nonzero(on_tool)), int(np.count_nonzero(scooped))
+        n_scooped = int(np.count_nonzero(scooped)) if n_on_tool else 0
         return {
             "is_success": n_scooped > 0,
             "candies_scooped": n_scooped,
