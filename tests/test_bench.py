@@ -553,25 +553,17 @@ def test_module_docstring_names_the_outputs():
 
 
 def test_an_object_the_scene_cannot_see_is_rejected_and_ranked_last_not_an_error(
-        tmp_path, monkeypatch):
-    import dataclasses
-
+        tmp_path, monkeypatch, black_object_scene):
     from toolanalogy_reasoner.discovery import write_model
-    from toolanalogy_reasoner.perception import PerceptionError, SimulatedScene
+    from toolanalogy_reasoner.perception import PerceptionError
 
     model = CausalModel("pull", "hockey_stick", "offline", (
         FeatureRecord("shaft_length", "geometric", "m", True, 1.0, 0.001, (0.3, 0.8)),
         FeatureRecord("blade_width", "geometric", "m", False, 0.0, 1.0)))
     path = write_model(model, tmp_path / "pull.json")
 
-    class NoReturn(SimulatedScene):  # a black object: no depth return where it stands
-        def capture(self, seed, camera, *, where="task", frames=1):
-            f = super().capture(seed, camera, where=where, frames=frames)
-            ahead = (f.reference > 0) & (f.depth > 0) & (f.depth < f.reference - 0.004)
-            return dataclasses.replace(f, depth=np.where(ahead, 0.0, f.depth))
-
-    monkeypatch.setattr(ours, "candidate_scene",
-                        lambda obj, task, sensing: NoReturn(obj, task, sensing=sensing))
+    monkeypatch.setattr(ours, "candidate_scene",  # a black object: no depth return
+                        lambda obj, task, sensing: black_object_scene(obj, task, sensing=sensing))
     out = ours.AssessJob(str(path), "sequential", False)("pull", "curtain_rod", seed=0)
     assert out["success"] is False and out["metrics"].get("error") is None
     assessment = ours.Assessment(index=0, **out["metrics"])

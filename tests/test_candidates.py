@@ -152,25 +152,13 @@ def test_select_takes_mesh_and_tool_files_beside_library_names(tmp_path, stick_f
         rows["stick_tool"]["inferred"]["shaft_length"], abs=0.03)  # the same object, seen
 
 
-class _NoReturnScene(SimulatedScene):
-    """A candidate whose surface returns no depth (a black, light-absorbing object): every
-    pixel where it stands in front of the workspace map comes back empty, as from a real
-    structured-light sensor."""
-
-    def capture(self, seed, camera, *, where="task", frames=1):
-        import dataclasses
-
-        frame = super().capture(seed, camera, where=where, frames=frames)
-        ahead = (frame.reference > 0) & (frame.depth > 0) & (frame.depth < frame.reference - 0.004)
-        return dataclasses.replace(frame, depth=np.where(ahead, 0.0, frame.depth))
-
-
-def test_a_candidate_the_camera_cannot_see_is_reported_not_observed_and_ranked_last(tmp_path):
+def test_a_candidate_the_camera_cannot_see_is_reported_not_observed_and_ranked_last(
+        tmp_path, black_object_scene):
     from toolanalogy_reasoner.perception import ObjectNotObservedError
     from toolanalogy_reasoner.pipeline import select
     from toolanalogy_reasoner.pipeline.results import NOT_OBSERVED
 
-    unseen = _NoReturnScene("hockey_stick", "pull", sensing=REALISTIC, label="black_stick")
+    unseen = black_object_scene("hockey_stick", "pull", sensing=REALISTIC, label="black_stick")
     with pytest.raises(ObjectNotObservedError, match="not visible"):
         observe(unseen, seed=0)
     selection = select(_toy_model(tmp_path / "toy.json"), objects=[unseen, "curtain_rod"],
