@@ -448,6 +448,10 @@ def test_quick_bench_results_json_is_sane(quick_run):
                for k in ("ceiling", "measured", "inferred"))
     assert ablation["measured"] <= ablation["ceiling"] + 1e-9
     assert {"ours", "gt_object", "magic", "vlm_rgb"} <= set(rows)
+    from toolanalogy_reasoner.benchmark.provenance import source_commit
+
+    assert ablation["commit"] == source_commit()  # every row names the code it ran on
+    assert all(row["commit"] == source_commit() for row in rows.values())
     for key, row in rows.items():
         assert {"top_n_accuracy", "std", "status", "seconds", "label"} <= set(row), key
         assert row["status"] in ("ok", "not run"), key
@@ -584,3 +588,65 @@ def test_an_object_the_scene_cannot_see_is_rejected_and_ranked_last_not_an_error
         monkeypatch.setattr(ours, "candidate_scene", broken)
         out = ours.AssessJob(str(path), "sequential", False)("pull", "curtain_rod", seed=0)
         assert out["metrics"]["error"] == f"{type(failure).__name__}: {failure}"  # errors stay
+
+
+def _fake_run(folder, results, *, commit=None, object_set="library", ideal=False):
+    folder.mkdir(parents=True)
+    (folder / "results.json").write_text(json.dumps(results))
+    (folder / "details.json").write_text(json.dumps(
+        {"machine": {"commit": commit},
+         "config": {"object_set": object_set, "ideal_sensing": ideal}}))
+    return folder
+
+
+def _row(acc, **extra):
+    return {"top_n_accuracy": acc, "std": 0.1, "status": "ok", "seconds": 2.0,
+            "label": "x", "per_seed": [acc], **extra}
+
+
+def test_merged_results_hold_every_run_in_the_issue_format_with_each_rows_commit(tmp_path,
+                                                                                 capsys):
+    import subprocess
+    import sys
+
+    from toolanalogy_reasoner.benchmark.merge import merge_runs
+    from toolanalogy_reasoner.errors import BenchError
+
+    ablation = {"ceiling": 0.9, "measured": 0.8, "inferred": 0.7, "rule": "success-model"}
+    lib = _fake_run(tmp_path / "lib", {"pull": {"ours": _row(0.9), "dino": _row(0.3),
+                                                "ablation": ablation}}, commit="aaaaaaa")
+    held = _fake_run(tmp_path / "held", {"pull": {"ours": _row(0.4), "dino": _row(0.5)}},
+                     object_set="heldout")  # an old run: no commit recorded
+    ideal = _fake_run(tmp_path / "ideal", {"pull": {"ours": _row(1.0, commit="ccccccc")}},
+                      ideal=True)
+    rerun = _fake_run(tmp_path / "rerun", {"pull": {"ours": _row(0.45)}}, commit="ddddddd",
+                      object_set="heldout")
+    merged = merge_runs({"library": lib, "heldout": held, "ideal_library": ideal},
+                        commits={"heldout": "bbbbbbb"})
+    pull = merged["pull"]
+    assert pull["ours"]["top_n_accuracy"] == 0.9 and pull["ours"]["commit"] == "aaaaaaa"
+    assert pull["ablation"] == {**ablation, "commit": "aaaaaaa"}
+    assert pull["held_out"]["ours"] == {"top_n_accuracy": 0.4, "std": 0.1, "status": "ok",
+                                        "seconds": 2.0, "commit": "bbbbbbb"}
+    assert pull["ideal_sensing"]["library"]["ours"]["commit"] == "ccccccc"  # the row's own
+    again = merge_runs({"library": lib, "heldout": held},
+                       replace={"heldout/pull/ours": rerun})
+    assert again["pull"]["held_out"]["ours"]["top_n_accuracy"] == 0.45
+    assert again["pull"]["held_out"]["ours"]["commit"] == "ddddddd"
+    assert again["pull"]["held_out"]["dino"]["commit"] is None  # unknown, not made up
+    with pytest.raises(BenchError, match="--set heldout"):
+        merge_runs({"library": held})
+    with pytest.raises(BenchError, match="ideal-sensing"):
+        merge_runs({"library": lib, "ideal_heldout": held})
+    with pytest.raises(BenchError, match="does not exist"):
+        merge_runs({"library": tmp_path / "nowhere"})
+    script = pathlib.Path(__file__).resolve().parents[1] / "benchmarks" / "merge_results.py"
+    out = tmp_path / "merged.json"
+    done = subprocess.run([sys.executable, str(script), "--library", str(lib), "--heldout",
+                           str(held), "--commit", "heldout=bbbbbbb", "--out", str(out)],
+                          capture_output=True, text=True, check=False)
+    assert done.returncode == 0, done.stderr
+    assert json.loads(out.read_text())["pull"]["held_out"]["ours"]["commit"] == "bbbbbbb"
+    bad = subprocess.run([sys.executable, str(script), "--library", str(held), "--out",
+                          str(out)], capture_output=True, text=True, check=False)
+    assert bad.returncode == 2 and "--set heldout" in bad.stderr

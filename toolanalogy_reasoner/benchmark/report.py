@@ -14,8 +14,9 @@ from toolanalogy_reasoner.ground_truth import OBJECT_SETS
 __all__ = ["METHOD_COLUMNS", "METHOD_TITLES", "NON_METHOD_KEYS", "PAPER_TABLE", "cell", "checks",
            "column_title", "method_rows", "results_markdown"]
 
-#: Keys of ``results.json[task]`` that are not methods' rows (issue 10's results format).
-NON_METHOD_KEYS = ("ablation", "held_out")
+#: Keys of ``results.json[task]`` that are not methods' rows (issue 10's results format; the
+#: merged file of :mod:`~toolanalogy_reasoner.benchmark.merge` adds ``ideal_sensing``).
+NON_METHOD_KEYS = ("ablation", "held_out", "ideal_sensing")
 
 
 def method_rows(rows: Mapping[str, Any]) -> dict[str, Any]:
@@ -160,7 +161,8 @@ def _what_ran(results: Results) -> list[str]:
             if row["status"] == STATUS_OK:
                 per_obj = row.get("seconds_per_object")
                 timing = f"; {per_obj:.3g} s per object" if per_obj is not None else ""
-                lines.append(f"- **{task} / {key}**: {what}{timing}")
+                commit = f"; commit {row['commit']}" if row.get("commit") else ""
+                lines.append(f"- **{task} / {key}**: {what}{timing}{commit}")
             else:
                 lines.append(f"- **{task} / {key}**: not run: {row['reason']}")
     return lines

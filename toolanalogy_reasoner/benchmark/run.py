@@ -33,6 +33,7 @@ from toolanalogy_reasoner.benchmark.plots import (
     plot_sensitivity_bars,
     plot_timing,
 )
+from toolanalogy_reasoner.benchmark.provenance import source_commit
 from toolanalogy_reasoner.benchmark.report import cell, results_markdown
 from toolanalogy_reasoner.benchmark.rows import MethodRow
 from toolanalogy_reasoner.benchmark.sensitivity import sensitivity
@@ -65,7 +66,9 @@ def run_benchmark(config: BenchConfig, out: str | os.PathLike[str], *, progress:
         log: Called with one line per stage (None: silent).
 
     Returns:
-        ``results.json``'s content, ``{task: {method: row}}``.
+        ``results.json``'s content, ``{task: {method: row}}``; every row (and the ablation
+        entry) names the commit it ran on (:func:`~toolanalogy_reasoner.benchmark.provenance.
+        source_commit`).
     """
     say = log or (lambda _line: None)
     started = time.perf_counter()
@@ -78,7 +81,8 @@ def run_benchmark(config: BenchConfig, out: str | os.PathLike[str], *, progress:
     details: dict[str, Any] = {"config": config.to_json(), "tasks": {},
                                "machine": {"cpus": os.cpu_count(),
                                            "platform": platform.platform(),
-                                           "python": platform.python_version()}}
+                                           "python": platform.python_version(),
+                                           "commit": source_commit()}}
     with executor_for(config.workers, executor=config.executor,
                       ray_address=config.ray_address) as executor:
         for task in config.tasks:
@@ -127,7 +131,7 @@ def _run_task(task: str, config: BenchConfig, out: pathlib.Path, store: str,
         method = _method(name, task, trained, config, out, store, executor)
         row, extra = rank_method(method, name, task, candidates, source, suitable,
                                  config.seeds, progress)
-        rows[row.method] = row.to_json()
+        rows[row.method] = {**row.to_json(), "commit": source_commit()}
         info["methods"][row.method] = extra
         stage[name] = time.perf_counter() - t0
         say(f"[{task}] {row.method}: {cell(rows[row.method])} ({stage[name]:.0f} s)")
@@ -141,7 +145,7 @@ def _run_task(task: str, config: BenchConfig, out: pathlib.Path, store: str,
     say(f"[{task}] done in {stage['total']:.0f} s: " + ", ".join(
         f"{k} {cell(v)}" for k, v in rows.items()))
     if info.get("ablation"):
-        rows["ablation"] = results_entry(info["ablation"])
+        rows["ablation"] = {**results_entry(info["ablation"]), "commit": source_commit()}
     return rows, info
 
 
