@@ -450,24 +450,24 @@ class ToolScoopEnv(PandaToolEnv):
         bottom_above_rim = pos[:, 2] - (lay.candy_radius + self.rim_height)
         on_tool, on_robot = self._candy_contacts()
         n_on_tool = int(np.count_nonzero(on_tool))
-        # Nothing on the tool (most steps): nothing is scooped; skip the per-candy tests.
-        scooped = ((bottom_above_rim >= lay.success_margin) & on_tool & ~on_robot if n_on_tool
-                   else on_tool)
-        if n_on_tool and scooped.any():  # rests on the tool: moves with the tool point under it
-            idx = np.flatnonzero(scooped)
-            tool_origin, tool_rot = self.tool_pose()
-            tq = self._tool_vadr
-            omega = tool_rot @ d.qvel[tq + 3:tq + 6]
-            tool_vel = d.qvel[tq:tq + 3] + np.cross(omega, pos[idx] - tool_origin)
-            candy_vel = d.qvel[self._candy_vadr[idx, None] + np.arange(3)]
-            moving = np.linalg.norm(candy_vel - tool_vel, axis=1) >= _RESTING_SPEED
-            scooped[idx[moving]] = False
+        n_scooped = 0
+        if n_on_tool:  # nothing on the tool (most steps): nothing is scooped
+            scooped = (bottom_above_rim >= lay.success_margin) & on_tool & ~on_robot
+            if scooped.any():  # rests on the tool: moves with the tool point under it
+                idx = np.flatnonzero(scooped)
+                tool_origin, tool_rot = self.tool_pose()
+                tq = self._tool_vadr
+                omega = tool_rot @ d.qvel[tq + 3:tq + 6]
+                tool_vel = d.qvel[tq:tq + 3] + np.cross(omega, pos[idx] - tool_origin)
+                candy_vel = d.qvel[self._candy_vadr[idx, None] + np.arange(3)]
+                moving = np.linalg.norm(candy_vel - tool_vel, axis=1) >= _RESTING_SPEED
+                scooped[idx[moving]] = False
+            n_scooped = int(np.count_nonzero(scooped))
         offset = pos[:, :2] - self._bowl_pos[:2]
         outside = np.einsum("ij,ij->i", offset, offset) > (lay.rim_radius + lay.wall_thickness) ** 2
         spilled = outside & (pos[:, 2] < self.rim_height)
         n = lay.candy_count
         above = int(np.count_nonzero(bottom_above_rim > 0))
-        n_scooped = int(np.count_nonzero(scooped)) if n_on_tool else 0
         return {
             "is_success": n_scooped > 0,
             "candies_scooped": n_scooped,

@@ -250,7 +250,7 @@ class OursMethod(Baseline):
         unseen = sum(not r.observed for r in results)
         if unseen:
             label += (f"; {unseen} of {len(results)} observations found the object unobservable "
-                      "(not visible or not measurable), counted as rejected")
+                      "(not visible), counted as rejected")
         rankings, orders, reports, per_object = [], [], [], []
         for i in range(len(seeds)):
             mine = results[i * n:(i + 1) * n]
