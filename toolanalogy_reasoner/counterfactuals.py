@@ -95,7 +95,8 @@ class Counterfactual:
         measured: The value ``Feature.measure`` reads back from the edited tool [unit].
         tool: The edited :class:`~toolanalogy_envs.Tool`.
         role: ``"sweep"`` (one of the ``n_values``), ``"refine"`` (a later boundary
-            refinement), ``"joint"`` (a joint-grid setting) or ``"source"``.
+            refinement), ``"joint"`` (a joint-grid setting), ``"space"`` (a space-filling
+            design point), ``"active"`` (an active sample) or ``"source"``.
         sliders: Every slider of the edit, ``{feature: slider}`` (several for joint settings).
     """
 

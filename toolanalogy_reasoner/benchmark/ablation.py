@@ -235,7 +235,11 @@ def learning_curve(objects: Sequence[Mapping[str, Any]], model: CausalModel, *,
         ``[{"rollouts", "joint_rollouts", "accuracy", "stderr", "abstained"}]``, ascending.
     """
     from toolanalogy_reasoner.classify.decision import Measured
-    from toolanalogy_reasoner.classify.success_model import SuccessModel, SuccessModelRule
+    from toolanalogy_reasoner.classify.success_model import (
+        JOINT_ROLES,
+        SuccessModel,
+        SuccessModelRule,
+    )
 
     section = model.meta.get("success_model")
     known = [o for o in objects if o.get("measured") is not None]
@@ -243,8 +247,8 @@ def learning_curve(objects: Sequence[Mapping[str, Any]], model: CausalModel, *,
         return []
     full = SuccessModel.from_json(section)
     roles = np.asarray(full.roles)
-    first_joint = int(np.argmax(np.isin(roles, ("joint", "active")))) if np.isin(
-        roles, ("joint", "active")).any() else len(roles)
+    first_joint = int(np.argmax(np.isin(roles, JOINT_ROLES))) if np.isin(
+        roles, JOINT_ROLES).any() else len(roles)
     sizes = sorted({int(round(v)) for v in np.linspace(first_joint, len(roles), points + 1)
                     if v >= 1})
     rates = np.array([float(np.mean(o["outcomes"])) for o in known])

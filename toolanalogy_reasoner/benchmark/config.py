@@ -61,6 +61,8 @@ class BenchConfig:
             ``"exhaustive"``; default :func:`~toolanalogy_reasoner.pipeline.train`'s).
         active_budget: Active-sampling rollouts of the training (the success model's joint
             edits; default :func:`~toolanalogy_reasoner.pipeline.train`'s).
+        space_budget: Rollouts of the training's space-filling design over the joint edit box
+            (default :func:`~toolanalogy_reasoner.pipeline.train`'s).
         generated: Generated objects per task for the ablation (the paper: 1000; 0 skips it).
         generated_by_task: Per-task overrides of ``generated`` (``{"scoop": 200}``).
         generated_seeds: Rollouts per generated object (>= 2, for the seed disagreement; the
@@ -105,6 +107,8 @@ class BenchConfig:
     procedure: str = dataclasses.field(default_factory=lambda: str(_train_default("procedure")))
     active_budget: int = dataclasses.field(
         default_factory=lambda: int(_train_default("active_budget")))
+    space_budget: int = dataclasses.field(
+        default_factory=lambda: int(_train_default("space_budget")))
     generated: int = 1000
     generated_by_task: Mapping[str, int] = dataclasses.field(default_factory=dict)
     generated_seeds: int = 2
@@ -134,7 +138,7 @@ class BenchConfig:
         object.__setattr__(self, "methods", tuple(dict.fromkeys(self.methods)))
         for name, low in (("seeds", 1), ("gt_seeds", 1), ("train_seeds", 2), ("n_values", 2),
                           ("refine_steps", 0), ("joint_cap", 0), ("active_budget", 0),
-                          ("generated", 0),
+                          ("space_budget", 0), ("generated", 0),
                           ("generated_seeds", 2), ("generated_observed", 0)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < low:
@@ -177,8 +181,8 @@ class BenchConfig:
 #: are the fewest with which the causal test can reach significance after the Holm correction
 #: over six or seven features (three seeds give p >= 0.008 on a clean step).
 QUICK = {"seeds": 2, "gt_seeds": 3, "train_seeds": 4, "n_values": 4, "refine_steps": 0,
-         "joint_cap": 0, "active_budget": 20, "generated": 6, "generated_seeds": 2,
-         "generated_observed": 6}
+         "joint_cap": 0, "active_budget": 20, "space_budget": 20, "generated": 6,
+         "generated_seeds": 2, "generated_observed": 6}
 
 
 def quick_config(**overrides: Any) -> BenchConfig:

@@ -161,7 +161,7 @@ def _train(task: str, config: BenchConfig, out: pathlib.Path, store: str, execut
                              executor=executor, n_values=config.n_values,
                              refine_steps=config.refine_steps, joint_cap=config.joint_cap,
                              procedure=config.procedure, active_budget=config.active_budget,
-                             progress=progress,
+                             space_budget=config.space_budget, progress=progress,
                              log=lambda line: say(f"  train {task}: {line}"))
     stage["train"] = time.perf_counter() - t0
     info["model"] = {"path": f"models/{task}.json",

@@ -62,6 +62,7 @@ from toolanalogy_reasoner.errors import ClassificationError
 __all__ = [
     "RULES",
     "SCHEMA",
+    "JOINT_ROLES",
     "KINDS",
     "PENALTY_GRID",
     "ModelInput",
@@ -78,6 +79,9 @@ RULES = ("working-range", "success-model")  # the decision rules a model file ca
 SCHEMA = 1  # version of the "success_model" section of model.json
 PENALTY_GRID = (0.001, 0.003, 0.01, 0.03, 0.1, 0.3)  # inverse L2 penalties tried
 KINDS = ("logistic-spline", "boosted-trees")  # the learners a success model can be
+#: Roles of the training rollouts that vary several features at once (the joint grid, the
+#: space-filling design, the active samples): out of sample for the one-at-a-time ranges.
+JOINT_ROLES = ("joint", "space", "active")
 _KNOTS = 5  # spline knots per feature, uniform over the training sliders' span
 _UNCERTAINTY_SAMPLES = 256  # draws averaged over when an estimate carries a std
 
@@ -193,7 +197,7 @@ class SuccessModel:
             (:func:`choose_penalty`). Unused by the trees.
         seed: Seed of the cross-validation folds.
         roles: Optional (n,) label per row (``"source"``, ``"sweep"``, ``"refine"``,
-            ``"bisect"``, ``"joint"``, ``"active"``), kept for the model file and the
+            ``"bisect"``, ``"joint"``, ``"space"``, ``"active"``), kept for the model file and the
             learning curve.
 
     Raises:
@@ -451,7 +455,7 @@ def cross_validate(model: SuccessModel, *, folds: int = 5,
     (``HistGradientBoostingClassifier`` calibrated by ``CalibratedClassifierCV``, sigmoid,
     3-fold) and, with ``box`` (``{feature: (lo, hi)}``: the working ranges), the working-range
     rule as a 0/1 prediction (its ranges come from the one-at-a-time edits alone, so the joint
-    rows, roles ``"joint"`` and ``"active"``, are out of sample for it). Scores over all rows
+    rows, :data:`JOINT_ROLES`, are out of sample for it). Scores over all rows
     and over the joint rows: log loss, Brier score, accuracy per rollout (verdict ``p >=
     0.5``) and the expected calibration error over 10 bins.
 
@@ -461,7 +465,7 @@ def cross_validate(model: SuccessModel, *, folds: int = 5,
     y = model.y
     ids = _tool_ids(model.x)
     k = min(int(folds), len(np.unique(ids)))
-    joint = np.isin(np.asarray(model.roles), ("joint", "active"))
+    joint = np.isin(np.asarray(model.roles), JOINT_ROLES)
     preds = {name: np.full(len(y), np.nan) for name in KINDS}
     for train, test in (_folds(ids, k, seed) if k >= 2 else []):
         if len(np.unique(y[train])) < 2:

@@ -1,9 +1,18 @@
-"""Training the success model: its rollouts, active counterfactual sampling, the default rule.
+"""Training the success model: its rollouts, a space-filling design, active sampling, the
+default rule.
 
 :func:`training_rows` turns every rollout a training run made of the source tool's edits (the
 source, the one-at-a-time edits, the joint grid, the active samples) into one row of the
 success model: the edited tool's causal feature values as the editor measures them
 (``Feature.measure``, physical units) and the rollout's outcome.
+
+:func:`sample_space` spends a rollout budget on a space-filling design: joint edits of every
+edited feature (causal or not) at the points of a scrambled Sobol sequence over the slider box
+``[-1, 1]^d``, one seed each. Discovery's edits lie on the axes and active samples crowd the
+boundary, so without it the interior of the joint box, where most candidates fall, holds no
+rollout: a model fitted there extrapolates from the axes. The features discovery found
+non-causal vary too where the editor can realise the joint edit, so the model averages over
+what the rule does not check, as it must for real candidates.
 
 :func:`sample_actively` spends a rollout budget on joint edits (every causal feature's slider
 drawn at once) where the current model is least sure: from a pool of uniform slider draws it
@@ -33,10 +42,12 @@ from toolanalogy_reasoner.editing import Feature
 from toolanalogy_reasoner.errors import ReasonerError
 from toolanalogy_reasoner.pipeline.run_state import Discovery
 
-__all__ = ["DEFAULT_ACTIVE_BUDGET", "MIN_SPACING", "ActiveRun", "fit_success_model",
-           "model_inputs", "sample_actively", "training_rows"]
+__all__ = ["DEFAULT_ACTIVE_BUDGET", "DEFAULT_SPACE_BUDGET", "MIN_SPACING", "ActiveRun",
+           "fit_success_model", "model_inputs", "sample_actively", "sample_space",
+           "training_rows"]
 
 DEFAULT_ACTIVE_BUDGET = 200  # rollouts of joint edits near the boundary
+DEFAULT_SPACE_BUDGET = 256  # space-filling rollouts (a power of 2: a balanced Sobol set)
 MIN_SPACING = 0.25  # [slider units] closest two picks of one batch may be
 _BATCH = 20  # picks per batch (one rollout each)
 _POOL = 2000  # uniform slider draws scored per batch
@@ -46,12 +57,12 @@ _MIN_JOINT = 20  # joint rollouts needed before the success model may be the def
 
 @dataclasses.dataclass(frozen=True)
 class ActiveRun:
-    """What active sampling simulated.
+    """What active sampling (or the space-filling design) simulated.
 
     Attributes:
         counterfactuals: The joint edits, in the order they were picked.
         seeds: The seed each was run on.
-        rounds: Batches.
+        rounds: Batches (1 for the space-filling design).
         refused: Picks the editor could not make (skipped).
         seconds: Wall time [s].
     """
@@ -122,6 +133,52 @@ def _committee(model: SuccessModel, rng: np.random.Generator) -> list[SuccessMod
             out.append(SuccessModel(model.inputs, model.x[rows], model.y[rows],
                                     penalty=model.penalty, seed=model.seed))
     return out
+
+
+def sample_space(found: Discovery, budget: int, *, seed: int = 0,
+                 say: Callable[[str], None] = lambda _line: None) -> ActiveRun:
+    """Spend ``budget`` rollouts on a space-filling design over every edited feature's slider
+    (module docstring): the first points of a scrambled Sobol sequence on ``[-1, 1]^d``
+    (seeded by ``seed``), in order, one rollout each with the seeds cycling. A point the editor
+    cannot realise is tried with its causal coordinates alone (the other features at the
+    source); if that fails too it is skipped and the next one taken, up to four times the
+    budget.
+    """
+    from scipy.stats import qmc
+
+    started = time.perf_counter()
+    table: Mapping[str, Feature] = found.table
+    names = list(table)
+    picked: list[Counterfactual] = []
+    refused = 0
+    if budget > 0 and names:
+        sobol = qmc.Sobol(d=len(names), scramble=True,
+                          seed=np.random.default_rng([int(seed), 20261]))
+        points = 2.0 * sobol.random_base2(max(1, math.ceil(math.log2(4 * budget)))) - 1.0
+        causal = set(found.causal())
+        for point in points:
+            if len(picked) >= budget:
+                break
+            draw = dict(zip(names, point.tolist(), strict=True))
+            # Coupled features (a box's top area and its footprint) make many joint draws of
+            # every feature unrealisable; then the causal ones alone, the rest at the source.
+            for sliders in (draw, {n: v for n, v in draw.items() if n in causal}):
+                try:
+                    picked.append(make_counterfactual(found.source, sliders, features=table,
+                                                      role="space"))
+                    break
+                except ReasonerError:
+                    continue
+            else:
+                refused += 1
+    n_seeds = len(found.runner.seeds)
+    seeds = [found.runner.seeds[i % n_seeds] for i in range(len(picked))]
+    found.runner.run_seeds((cf.tool, [s]) for cf, s in zip(picked, seeds, strict=True))
+    run = ActiveRun(tuple(picked), tuple(seeds), 1 if picked else 0, refused,
+                    time.perf_counter() - started)
+    say(f"space-filling design: {len(picked)} joint edits of {len(names)} features "
+        f"({refused} the editor refused) in {run.seconds:.1f} s")
+    return run
 
 
 def sample_actively(found: Discovery, inputs: Sequence[ModelInput], budget: int, *,

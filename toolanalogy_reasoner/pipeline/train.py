@@ -4,9 +4,10 @@
 (counterfactuals), simulate them through the resumable sweep runner (sequentially: bisected
 range ends with sequential seeds, :mod:`.sequential_discovery`; or exhaustively: a grid of
 edits on every seed, refined), test each feature for a causal effect and find its working
-range, optionally sample the joint grid, spend the active-sampling budget near the success
-model's boundary and fit it (:mod:`.active`), and write ``model.json`` with its sensitivity
-plot. The model's contents are assembled in :mod:`.model_build`.
+range, optionally sample the joint grid, run a space-filling design over the joint edit box and
+spend the active-sampling budget near the success model's boundary and fit it
+(:mod:`.active`), and write ``model.json`` with its sensitivity plot. The model's contents are
+assembled in :mod:`.model_build`.
 """
 
 from __future__ import annotations
@@ -41,10 +42,12 @@ from toolanalogy_reasoner.errors import PipelineError, ReasonerError
 from toolanalogy_reasoner.ground_truth import DEFAULT_STORE
 from toolanalogy_reasoner.pipeline.active import (
     DEFAULT_ACTIVE_BUDGET,
+    DEFAULT_SPACE_BUDGET,
     ActiveRun,
     fit_success_model,
     model_inputs,
     sample_actively,
+    sample_space,
 )
 from toolanalogy_reasoner.pipeline.model_build import build_model
 from toolanalogy_reasoner.pipeline.models import plot_path_for
@@ -74,11 +77,13 @@ Say = Callable[[str], None]
 
 @dataclasses.dataclass(frozen=True)
 class Learned:
-    """The success model of a run, the evidence naming the default rule, the active run."""
+    """The success model of a run, the evidence naming the default rule, the space-filling
+    design and the active run."""
 
     model: SuccessModel
     decision: dict[str, Any]
     active: ActiveRun | None
+    space: ActiveRun | None = None
 
 
 def _bisections(data: FeatureData, rng_: WorkingRange | None) -> list[float]:
@@ -125,6 +130,7 @@ def train(
     threshold: float = 0.5,
     procedure: str = DEFAULT_PROCEDURE,
     active_budget: int = DEFAULT_ACTIVE_BUDGET,
+    space_budget: int = DEFAULT_SPACE_BUDGET,
     batch: int = 3,
     resolution: float = DEFAULT_RESOLUTION,
     progress: bool = True,
@@ -155,7 +161,9 @@ def train(
        level beyond each end, capped at ``joint_cap`` settings (default 48 exhaustive, 0
        sequential; :func:`~toolanalogy_reasoner.discovery.ranges.joint_grid`); its
        conditional success table goes into the model.
-    7. **Success model**: ``active_budget`` rollouts of joint edits near its boundary
+    7. **Success model**: ``space_budget`` rollouts of a space-filling design over every
+       edited feature's slider (:func:`~toolanalogy_reasoner.pipeline.active.sample_space`),
+       then ``active_budget`` rollouts of joint edits near its boundary
        (:func:`~toolanalogy_reasoner.pipeline.active.sample_actively`), then the model fitted
        on every rollout of the run and the default decision rule chosen by cross-validation on
        those rollouts (:func:`~toolanalogy_reasoner.pipeline.active.fit_success_model`).
@@ -184,6 +192,8 @@ def train(
         procedure: ``"sequential"`` (the default) or ``"exhaustive"`` (see stage 3).
         active_budget: Rollouts of active sampling for the success model (0: none; then the
             working-range rule stays the default).
+        space_budget: Rollouts of the space-filling design (0: none), run before active
+            sampling when the task has a causal feature.
         batch: Sequential: seeds per batch.
         resolution: Sequential: widest interval [slider] left between a working and a
             failing edit at a range end.
@@ -210,7 +220,7 @@ def train(
     if joint_cap is None:
         joint_cap = 0 if sequential else DEFAULT_JOINT_CAP
     _check_counts(seeds=seeds, joint_cap=joint_cap, refine_steps=refine_steps, batch=batch,
-                  active_budget=active_budget)
+                  active_budget=active_budget, space_budget=space_budget)
     test = SequentialTest(threshold=threshold, batch=batch, max_seeds=seeds) if sequential \
         else None
     suggester_obj = make_suggester(suggester) if isinstance(suggester, str) else suggester
@@ -240,14 +250,16 @@ def train(
             found.analyse()
             refined = _refine(found, refine_steps, timings, say)
         joint = _joint(found, joint_cap, timings, say)
-        learned = _learn(found, joint, active_budget, seed, timings, say)
+        learned = _learn(found, joint, active_budget, seed, timings, say,
+                         space_budget=space_budget)
     timings["discovery"] = found.seconds
     return _finish(spec.name, source, suggestion, cfs, found, refined, joint, timings, out,
                    started, say, searched, learned)
 
 
 def _check_counts(**counts: int) -> None:
-    lows = {"seeds": 2, "joint_cap": 0, "refine_steps": 0, "batch": 1, "active_budget": 0}
+    lows = {"seeds": 2, "joint_cap": 0, "refine_steps": 0, "batch": 1, "active_budget": 0,
+            "space_budget": 0}
     why = {"seeds": " (the causal test compares seeds)"}
     for name, value in counts.items():
         if isinstance(value, bool) or not isinstance(value, int) or value < lows[name]:
@@ -339,23 +351,28 @@ def _joint(found: Discovery, cap: int, timings: dict[str, float], say: Say) -> J
 
 
 def _learn(found: Discovery, joint: JointRun, budget: int, seed: int,
-           timings: dict[str, float], say: Say) -> Learned | None:
-    """Stage 7: active sampling near the boundary, then the success model and the evidence
-    that names the default decision rule (None without a causal feature)."""
+           timings: dict[str, float], say: Say, *, space_budget: int = 0) -> Learned | None:
+    """Stage 7: the space-filling design, active sampling near the boundary, then the success
+    model and the evidence that names the default decision rule (None without a causal
+    feature)."""
     inputs = model_inputs(found)
     if not inputs:
         return None
     t0 = time.perf_counter()
-    active = sample_actively(found, inputs, budget, seed=seed, joint=joint.counterfactuals,
+    space = sample_space(found, space_budget, seed=seed, say=say) if space_budget else None
+    timings["space"] = time.perf_counter() - t0
+    known = [*joint.counterfactuals, *(space.counterfactuals if space else ())]
+    t0 = time.perf_counter()
+    active = sample_actively(found, inputs, budget, seed=seed, joint=known,
                              say=say) if budget else None
     timings["active"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    extra = [*joint.counterfactuals, *(active.counterfactuals if active else ())]
+    extra = [*known, *(active.counterfactuals if active else ())]
     model, decision = fit_success_model(found, inputs, extra, seed=seed)
     timings["success_model"] = time.perf_counter() - t0
     say(f"success model on {len(model.y)} rollouts; default rule {decision['default']} "
         f"({decision['why']})")
-    return Learned(model, decision, active)
+    return Learned(model, decision, active, space)
 
 
 def _finish(task: str, source: Tool, suggestion: Suggestion, cfs: CounterfactualSet,
@@ -371,11 +388,10 @@ def _finish(task: str, source: Tool, suggestion: Suggestion, cfs: Counterfactual
     if learned is not None:
         model.meta["success_model"] = learned.model.to_json()
         model.meta["decision"] = learned.decision
-        if learned.active is not None:
-            model.meta["active_sampling"] = {
-                "rollouts": len(learned.active.counterfactuals),
-                "rounds": learned.active.rounds, "refused": learned.active.refused,
-                "seconds": learned.active.seconds}
+        for key, run in (("space_design", learned.space), ("active_sampling", learned.active)):
+            if run is not None:
+                model.meta[key] = {"rollouts": len(run.counterfactuals), "rounds": run.rounds,
+                                   "refused": run.refused, "seconds": run.seconds}
     model_path = plot_path = None
     if out is not None:
         path = pathlib.Path(out)
