@@ -203,6 +203,30 @@ def test_the_space_filling_design_spans_every_edited_feature_once_per_rollout(tm
     assert again_runner.n_run == 0 and again_runner.n_skipped == 32
 
 
+@pytest.mark.distributed
+def test_train_runs_on_a_local_ray_from_the_command_line_and_writes_the_serial_model(
+        tmp_path, capsys):
+    """``train --executor ray`` starts a local Ray with two actors, simulates every rollout
+    there (none come from a store) and writes the model a serial run writes (small settings:
+    2 edits per feature on 2 seeds, no joint grid, no success-model sampling)."""
+    ray = pytest.importorskip("ray", reason="Ray is not installed "
+                              "(pip install toolanalogy[distributed])")
+    small = ["--task", "pull", "--procedure", "exhaustive", "--values", "2", "--seeds", "2",
+             "--refine", "0", "--joint-cap", "0", "--active-budget", "0", "--space-budget", "0",
+             "--no-progress"]
+    models = {}
+    for executor in ("ray", "serial"):
+        args = ["--executor", "ray", "--workers", "2"] if executor == "ray" else ["--workers", "0"]
+        out = tmp_path / f"{executor}.json"
+        code = main(["train", *small, *args, "--store", str(tmp_path / f"{executor}.sqlite"),
+                     "--out", str(out)])
+        assert code == 0
+        assert "30 run, 0 from the store" in capsys.readouterr().out  # 1 + 7 x 2 tools x 2 seeds
+        models[executor] = read_model(out)
+    assert not ray.is_initialized()
+    assert models["ray"].features == models["serial"].features
+
+
 def test_vlm_suggester_without_an_endpoint_names_the_variables_before_simulating(
         tmp_path, monkeypatch, capsys):
     for var in ("TOOLANALOGY_VLM_BASE_URL", "TOOLANALOGY_VLM_MODEL", "OPENAI_BASE_URL",

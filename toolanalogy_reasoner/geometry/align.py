@@ -313,13 +313,16 @@ def _plane_step(transform: np.ndarray, p: np.ndarray, n: np.ndarray, q: np.ndarr
     # J = [omega x d, I]. Because d is centred on the weighted centroid, the point rows'
     # rotation-translation blocks vanish, leaving sums of |d|^2 I - d d^T and of d x e.
     wd = d * w[:, None]
-    cross = np.cross(d, e)
     if mode == "se2z":
+        # Only the yaw's column: the z components of d x nw and d x e (np.cross's own
+        # arithmetic, without its axis handling, which cost more than the products).
         plane = np.column_stack([nw[:, 1] * d[:, 0] - nw[:, 0] * d[:, 1], nw])
         h_point = np.diag([float((wd[:, 0] * d[:, 0] + wd[:, 1] * d[:, 1]).sum()),
                            wsum, wsum, wsum])
-        g_point = np.concatenate([[float((w * cross[:, 2]).sum())], (w[:, None] * e).sum(0)])
+        cross_z = d[:, 0] * e[:, 1] - d[:, 1] * e[:, 0]
+        g_point = np.concatenate([[float((w * cross_z).sum())], (w[:, None] * e).sum(0)])
     else:
+        cross = np.cross(d, e)
         plane = np.column_stack([np.cross(d, nw), nw])
         h_point = np.zeros((6, 6))
         h_point[:3, :3] = float((wd * d).sum()) * np.eye(3) - wd.T @ d

@@ -23,6 +23,7 @@ All randomness comes from an explicit :class:`numpy.random.Generator`.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 
 import numpy as np
@@ -332,8 +333,15 @@ def foreshortened_mask(points: np.ndarray, normals: np.ndarray, camera: np.ndarr
     ray = cam[None, :] - points
     dist = np.linalg.norm(ray, axis=1)
     cos = np.einsum("ij,ij->i", normals, ray) / np.maximum(dist, 1e-12)
-    threshold = (np.arange(len(points)) * _GOLDEN) % 1.0
-    return (cos > 0.0) & (threshold < cos)
+    return (cos > 0.0) & (_golden_thresholds(len(points)) < cos)
+
+
+@functools.lru_cache(maxsize=16)
+def _golden_thresholds(n: int) -> np.ndarray:
+    """``frac(i / phi)`` for i < n (read-only; the searches ask for the same few lengths)."""
+    out = (np.arange(n) * _GOLDEN) % 1.0
+    out.flags.writeable = False
+    return out
 
 
 def facing_weights(points: np.ndarray, normals: np.ndarray, camera: np.ndarray, *,
