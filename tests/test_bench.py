@@ -177,8 +177,9 @@ def _heavy_needs_length(length: np.ndarray, mass: np.ndarray) -> np.ndarray:
 def _learned_model() -> CausalModel:
     """:func:`_model` (working ranges length 0.3-0.8 m, mass 0-0.5 kg: what one-at-a-time
     edits at the source's 0.3 kg find) with a success model trained on rollouts of
-    :func:`_heavy_needs_length`: 40 one-at-a-time rows, then 200 joint ones. The penalty is
-    the one grouped cross-validation picks on these rows (0.1), passed to skip its 18 fits."""
+    :func:`_heavy_needs_length`: 40 one-at-a-time rows, then 200 joint ones (100 of a
+    space-filling design, 100 active samples). The penalty is the one grouped
+    cross-validation picks on these rows (0.1), passed to skip its 18 fits."""
     from toolanalogy_reasoner.classify.success_model import ModelInput, SuccessModel
 
     rng = np.random.default_rng(4)
@@ -191,7 +192,7 @@ def _learned_model() -> CausalModel:
     x = np.vstack([axis, joint])
     y = _heavy_needs_length(x[:, 0], x[:, 2]).astype(float)
     learned = SuccessModel(inputs, x, y, penalty=0.1,
-                           roles=["sweep"] * len(axis) + ["active"] * 200)
+                           roles=["sweep"] * len(axis) + ["space"] * 100 + ["active"] * 100)
     base = _model()
     return CausalModel(base.task, base.source_tool, base.suggester, base.features,
                        {"success_model": learned.to_json(),
@@ -222,6 +223,8 @@ def test_each_rule_is_scored_and_the_results_entry_is_the_default_rules():
     assert [c["rollouts"] for c in curve] == sorted(c["rollouts"] for c in curve)
     assert curve[0]["rollouts"] == 40 and curve[-1]["rollouts"] == 240
     assert curve[0]["joint_rollouts"] == 0 and curve[-1]["joint_rollouts"] == 200
+    # One checkpoint sits right after the space-filling design's rows.
+    assert [c["rollouts"] for c in curve if c["space_design_end"]] == [140]
     # With the length-axis rows only, no rollout tested another mass than the source's:
     # objects of other masses lie outside the support, and the rule abstains.
     assert curve[0]["abstained"] > curve[-1]["abstained"]

@@ -232,7 +232,9 @@ def learning_curve(objects: Sequence[Mapping[str, Any]], model: CausalModel, *,
         points: Checkpoints between the end of discovery and all rollouts.
 
     Returns:
-        ``[{"rollouts", "joint_rollouts", "accuracy", "stderr", "abstained"}]``, ascending.
+        ``[{"rollouts", "joint_rollouts", "space_design_end", "accuracy", "stderr",
+        "abstained"}]``, ascending; ``space_design_end`` marks the checkpoint right after the
+        space-filling design's rows (one is always included when the model has them).
     """
     from toolanalogy_reasoner.classify.decision import Measured
     from toolanalogy_reasoner.classify.success_model import (
@@ -249,8 +251,10 @@ def learning_curve(objects: Sequence[Mapping[str, Any]], model: CausalModel, *,
     roles = np.asarray(full.roles)
     first_joint = int(np.argmax(np.isin(roles, JOINT_ROLES))) if np.isin(
         roles, JOINT_ROLES).any() else len(roles)
+    space = np.flatnonzero(roles == "space")
+    design_end = int(space[-1]) + 1 if len(space) else None  # rows after the space design
     sizes = sorted({int(round(v)) for v in np.linspace(first_joint, len(roles), points + 1)
-                    if v >= 1})
+                    if v >= 1} | ({design_end} if design_end else set()))
     rates = np.array([float(np.mean(o["outcomes"])) for o in known])
     curve = []
     for n in sizes:
@@ -264,6 +268,7 @@ def learning_curve(objects: Sequence[Mapping[str, Any]], model: CausalModel, *,
         pred = np.array([d.suitable for d in decisions], dtype=bool)
         acc, err = _agreement(pred, rates)
         curve.append({"rollouts": n, "joint_rollouts": int(max(n - first_joint, 0)),
+                      "space_design_end": n == design_end,
                       "accuracy": acc, "stderr": err,
                       "abstained": int(sum(d.in_support is False for d in decisions))})
     return curve

@@ -152,7 +152,12 @@ def plot_learning_curve(details: Mapping[str, Any], path: pathlib.Path) -> pathl
         if ab.get("ceiling") is not None:
             ax.axhline(ab["ceiling"], color="0.2", ls="--", lw=1.2,
                        label=f"ceiling {100 * ab['ceiling']:.1f} %")
-        ax.set_xlabel("training rollouts (discovery, then active samples)", fontsize=7)
+        ends = [c["rollouts"] for c in curve if c.get("space_design_end")]
+        if ends:
+            ax.axvline(ends[0], color="0.5", ls=":", lw=1.0,
+                       label="end of the space-filling design")
+        ax.set_xlabel("training rollouts (discovery, space-filling design, active samples)",
+                      fontsize=7)
         ax.set_ylabel("accuracy per rollout (measured values)", fontsize=7)
         ax.set_title(f"{task}: {ab['n_objects']} generated objects", fontsize=9)
         ax.set_ylim(0.4, 1.02)
