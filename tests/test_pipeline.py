@@ -308,8 +308,8 @@ def test_sequential_discovery_on_real_rollouts_bisects_the_short_shaft_end(tmp_p
     low end is closed and bisected), blade width changes nothing, and far fewer rollouts run
     than the exhaustive grid's 2 x 10 edits x 4 seeds."""
     result = pipeline.train("pull", suggester=_TwoFeatures(), seeds=4, batch=2,
-                            resolution=0.25, active_budget=0, store=tmp_path / "s.sqlite",
-                            workers=2, progress=False)
+                            resolution=0.25, active_budget=0, space_budget=0,
+                            store=tmp_path / "s.sqlite", workers=2, progress=False)
     model = result.model
     shaft, blade = model.feature("shaft_length"), model.feature("blade_width")
     assert shaft.causal and not blade.causal

@@ -155,14 +155,15 @@ def sample_space(found: Discovery, budget: int, *, seed: int = 0,
         sobol = qmc.Sobol(d=len(names), scramble=True,
                           seed=np.random.default_rng([int(seed), 20261]))
         points = 2.0 * sobol.random_base2(max(1, math.ceil(math.log2(4 * budget)))) - 1.0
-        causal = set(found.causal())
+        causal = set(found.causal()) if found.tests else set()  # none before the analysis
         for point in points:
             if len(picked) >= budget:
                 break
             draw = dict(zip(names, point.tolist(), strict=True))
             # Coupled features (a box's top area and its footprint) make many joint draws of
             # every feature unrealisable; then the causal ones alone, the rest at the source.
-            for sliders in (draw, {n: v for n, v in draw.items() if n in causal}):
+            tries = [draw] + ([{n: v for n, v in draw.items() if n in causal}] if causal else [])
+            for sliders in tries:
                 try:
                     picked.append(make_counterfactual(found.source, sliders, features=table,
                                                       role="space"))
