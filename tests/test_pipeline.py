@@ -379,6 +379,13 @@ def _draw_held_out(rng):
     return draws
 
 
+def _true_causal_values(tool, model, table):
+    """``{feature: value}`` of a tool's causal features as the editor measures them, and its
+    true mass [kg] for the physical one."""
+    return {f.name: float(tool.mass if f.kind == "physical" else table[f.name].measure(tool))
+            for f in model.causal_features}
+
+
 def _held_out_tools(table):
     """The 30 held-out sticks (:func:`_draw_held_out` with the test's seed) and their sliders."""
     from toolanalogy_reasoner.editing import edit
@@ -440,8 +447,9 @@ def test_held_out_edited_tools_are_recovered_and_judged_like_the_simulator(pull_
             clear += 1
             agree += report.suitable == (rate >= 0.5)
         assert report.deciding_feature in report.explanation
+        truths = _true_causal_values(tool, model, table)
         for f in model.causal_features:
-            truth = tool.mass if f.kind == "physical" else table[f.name].measure(tool)
+            truth = truths[f.name]
             got = report.inferred[f.name]
             if f.name == "mass" and report.mass["lower_bound"]:
                 if got > truth * 1.05:  # a lower bound must not exceed the truth
@@ -471,34 +479,25 @@ def test_the_default_rule_calls_fresh_joint_edits_like_the_simulator(pull_traini
     this draw: 89.3 % against the box's 82.0 %. A model without interior data fails it: the
     success model trained without the space-filling design (``space_budget=0``) scores 79.0 %.
     """
-    from toolanalogy_reasoner.benchmark.ablation import by_influence
-    from toolanalogy_reasoner.classify.decision import FeatureRange, Measured, WorkingRangeRule
-    from toolanalogy_reasoner.classify.success_model import default_rule, model_rule
+    from toolanalogy_reasoner.benchmark.ablation import rule_accuracy
     from toolanalogy_reasoner.editing import edit
     from toolanalogy_reasoner.sweeps import LocalProcessExecutor, grid, run_sweep
 
     model = pull_training.model
-    assert default_rule(model) == "success-model"
     stick = make_tool("hockey_stick")
     table = features_for(stick)
-    draws = [_draw_held_out(rng) for rng in [np.random.default_rng(20261224)] for _ in range(10)]
-    tools = [edit(stick, {table[k]: v for k, v in d.items()}) for batch in draws for d in batch]
+    rng = np.random.default_rng(20261224)
+    draws = [d for _ in range(10) for d in _draw_held_out(rng)]
+    tools = [edit(stick, {table[k]: v for k, v in d.items()}) for d in draws]
     with LocalProcessExecutor(n_workers=2) as executor:
         outcome = run_sweep(grid(["pull"], tools, seeds=range(2)), STORE, executor,
                             code_version=pipeline.task_code_version("pull"), progress=False)
     rates = {row.tool_hash: row.success_rate for row in outcome.summary()}
-    rate = np.array([rates[t.content_hash] for t in tools])
-    values = [{f.name: Measured(float(t.mass if f.kind == "physical" else
-                                      table[f.name].measure(t)))
-               for f in model.causal_features} for t in tools]
-    box = WorkingRangeRule({f.name: FeatureRange(*f.working_range, f.unit)
-                            for f in by_influence(model)})
-    accuracy = {}
-    for name, rule in (("success-model", model_rule(model, "success-model")),
-                       ("working-range", box)):
-        called = np.array([rule.decide(v).suitable for v in values])
-        accuracy[name] = float(np.mean(np.where(called, rate, 1.0 - rate)))
+    rules = rule_accuracy([{"inferred": _true_causal_values(t, model, table), "unchecked": []}
+                           for t in tools], [rates[t.content_hash] for t in tools], model)
+    accuracy = {name: rules[name]["accuracy"] for name in ("success-model", "working-range")}
     assert len(tools) == 300
+    assert rules["default"] == "success-model"
     assert accuracy["success-model"] >= 0.8, accuracy
     assert accuracy["success-model"] > accuracy["working-range"], accuracy
 

@@ -249,8 +249,8 @@ def learning_curve(objects: Sequence[Mapping[str, Any]], model: CausalModel, *,
         return []
     full = SuccessModel.from_json(section)
     roles = np.asarray(full.roles)
-    first_joint = int(np.argmax(np.isin(roles, JOINT_ROLES))) if np.isin(
-        roles, JOINT_ROLES).any() else len(roles)
+    joint_rows = np.flatnonzero(np.isin(roles, JOINT_ROLES))
+    first_joint = int(joint_rows[0]) if len(joint_rows) else len(roles)
     space = np.flatnonzero(roles == "space")
     design_end = int(space[-1]) + 1 if len(space) else None  # rows after the space design
     sizes = sorted({int(round(v)) for v in np.linspace(first_joint, len(roles), points + 1)
