@@ -503,21 +503,37 @@ def test_quick_bench_ablation_has_a_ceiling_and_one_bar_per_causal_feature(quick
 
 
 @pytest.mark.slow
-def test_a_rerun_reuses_every_stored_rollout(quick_run, tmp_path):
-    """The second run finds every rollout in the store (only observing is repeated)."""
+def test_a_rerun_reuses_every_stored_rollout_and_assessment(quick_run, tmp_path):
+    """The second run finds every rollout and every one of Ours' assessments in the store
+    (the model, retrained from the same rollouts, is the same), and ranks as the first did;
+    with --recompute-assessments Ours observes and fits again, to the same verdicts."""
     _code, first = quick_run
     store = os.environ.get("TOOLANALOGY_TEST_STORE") or str(first / "sweeps.sqlite")
-    code = main(["bench", "--tasks", "reach", "--quick", "--out", str(tmp_path), "--store",
-                 store, "--workers", "2", "--no-progress", "--methods", "gt_object",
-                 "--generated", "2"])
-    assert code == 0
-    info = json.loads((tmp_path / "details.json").read_text())["tasks"]["reach"]
+    args = ["bench", "--tasks", "reach", "--quick", "--store", store, "--workers", "2",
+            "--no-progress", "--methods", "gt_object,ours", "--generated", "2"]
+    assert main([*args, "--out", str(tmp_path / "again")]) == 0
+    info = json.loads((tmp_path / "again" / "details.json").read_text())["tasks"]["reach"]
     assert info["model"]["rollouts_run"] == 0
     assert info["ablation"]["rollouts_run"] == 0
     first_rows = json.loads((first / "results.json").read_text())["reach"]
-    again = json.loads((tmp_path / "results.json").read_text())["reach"]
-    assert again["gt_object"] == {**first_rows["gt_object"], "seconds":
-                                  again["gt_object"]["seconds"]}
+    again = json.loads((tmp_path / "again" / "results.json").read_text())["reach"]
+    assert again["gt_object"] == {**first_rows["gt_object"],
+                                  "seconds": again["gt_object"]["seconds"]}
+    for key in ("top_n_accuracy", "std", "status", "per_seed"):
+        assert again["ours"].get(key) == first_rows["ours"].get(key), key
+    ours = info["methods"]["ours"]
+    n_jobs = len(info["candidates"]) * len(ours["orders"])
+    assert ours["assessments_replayed"] == n_jobs
+    assert info["ablation"]["assessments_replayed"] == info["ablation"]["n_observed"] == 2
+    first_ours = json.loads((first / "details.json").read_text())["tasks"]["reach"]
+    assert ours["orders"] == first_ours["methods"]["ours"]["orders"]
+
+    assert main([*args, "--methods", "ours", "--recompute-assessments",
+                 "--out", str(tmp_path / "fresh")]) == 0
+    fresh = json.loads((tmp_path / "fresh" / "details.json").read_text())["tasks"]["reach"]
+    assert fresh["methods"]["ours"]["assessments_replayed"] == 0
+    assert fresh["ablation"]["assessments_replayed"] == 0
+    assert fresh["methods"]["ours"]["orders"] == ours["orders"]
 
 
 @pytest.mark.slow

@@ -218,6 +218,38 @@ def test_sequential_search_is_the_paper_procedure_and_slower(stick, features, cl
         assert err < 2 * _step(features[name])
 
 
+def test_nuisance_sliders_keep_a_different_blade_from_biasing_the_causal_values(stick,
+                                                                               features):
+    """Sticks that also differ from the source in two non-causal features (blade length and
+    shaft diameter, drawn over their whole edit range): held at the source value, those
+    leave the causal sliders to absorb the difference; fitted as nuisance sliders they do
+    not. The median causal error must halve and stay under 0.15 sweep steps, and every fit
+    must match its cloud better. (One of the six sticks, a 3 cm blade, ends in a wrong
+    valley either way: 2.6 / 5.0 steps off without nuisance sliders, 1.5 / 4.1 with.)"""
+    rng = np.random.default_rng(77)
+    nuisance = ("blade_length", "shaft_diameter")
+    plain = ChamferClassifier(stick, features, RANGES)
+    fitted = ChamferClassifier(stick, features, RANGES, nuisance_features=nuisance)
+    assert fitted.fit_features == (*CAUSAL, *nuisance)
+    errors: dict[bool, list[float]] = {False: [], True: []}
+    for _ in range(6):
+        sliders = {name: float(rng.uniform(-1.0, 1.0)) for name in (*CAUSAL, *nuisance)}
+        truth = edit(stick, {features[n]: s for n, s in sliders.items()})
+        cloud, pose = _observe(truth, rng)
+        support = float(truth.mesh.copy().apply_transform(pose).bounds[0, 2])
+        costs = []
+        for with_nuisance, clf in ((False, plain), (True, fitted)):
+            fit = clf.fit(cloud, camera=CAMERA, method="sequential", support_height=support)
+            costs.append(fit.chamfer)
+            errors[with_nuisance] += [
+                abs(features[n].measure(fit.tool) - features[n].measure(truth)) / _step(features[n])
+                for n in CAUSAL]
+            assert set(clf.decide(fit, mass=0.33).inferred) == {*CAUSAL, "mass"}  # judged
+        assert costs[1] < costs[0]
+    before, after = np.median(errors[False]), np.median(errors[True])
+    assert after < 0.5 * before and after < 0.15, (before, after)
+
+
 def test_the_fit_is_deterministic(classifier, held_out):
     _, cloud, _ = held_out[3]
     a = classifier.fit(cloud, camera=CAMERA)
@@ -279,6 +311,15 @@ def test_from_model_uses_the_causal_features_and_their_ranges(stick):
     clf = ChamferClassifier.from_model(model, stick, config=FitConfig(lattice_cap=9))
     assert clf.fit_features == ("shaft_length",)
     assert clf.working_ranges == {"shaft_length": (0.3, 0.7), "mass": (0.05, 2.0)}
+    # with nuisance sliders: the model's non-causal geometric features are fitted after the
+    # causal ones, and never judged
+    both = ChamferClassifier.from_model(model, stick, config=FitConfig(lattice_cap=9,
+                                                                       nuisance=True))
+    assert both.fit_features == ("shaft_length", "blade_width")
+    assert both.judged_features == ("shaft_length",)
+    assert both.nuisance_features == ("blade_width",)
+    starts = both.start_nodes()  # the multi-start lattice spans the causal slider only
+    assert len(starts) == 3 and all(c.sliders[1] == 0.0 for c in starts)
 
 
 def test_units_are_formatted_for_people():

@@ -257,6 +257,7 @@ def test_each_task_gets_its_fit_settings_and_a_bad_task_name_is_refused():
     assert pipeline.default_fit_config("pull").foreshortening
     assert pipeline.default_fit_config("ToolScoop-v0").foreshortening
     assert not pipeline.default_fit_config("reach").foreshortening
+    assert all(pipeline.default_fit_config(t).nuisance for t in ("pull", "scoop", "reach"))
     with pytest.raises(pipeline.PipelineError, match="pull"):
         pipeline.default_fit_config("pulling")
 

@@ -209,7 +209,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     given.update(tasks=tuple(t.strip() for t in args.tasks.split(",") if t.strip()),
                  workers=args.workers, store=args.store, executor=args.executor,
                  ray_address=args.ray_address, ideal_sensing=args.ideal_sensing,
-                 object_set=args.set)
+                 object_set=args.set, reuse_assessments=not args.recompute_assessments)
     if args.methods:
         given["methods"] = tuple(m.strip() for m in args.methods.split(",") if m.strip())
     config = quick_config(**given) if args.quick else BenchConfig(**given)
@@ -508,6 +508,10 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--set", default="library", choices=OBJECT_SET_NAMES,
                    help="the candidates: the library objects (default, the paper's Table 1) or "
                    "the held-out set (docs/heldout.md; nothing was tuned on it)")
+    p.add_argument("--recompute-assessments", action="store_true",
+                   help="redo every observation and fit of Ours (default: replay those the "
+                   "store kept from a run with the same code, model, object and seed, so a "
+                   "killed run resumes)")
     _add_sweep_options(p)
 
 

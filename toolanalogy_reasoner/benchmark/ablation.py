@@ -402,13 +402,15 @@ def run_ablation(task: str, trained: TrainResult, config: BenchConfig, out: path
     reports = assess_all(out / "models" / f"{task}.json", task, jobs,
                          method=config.classifier, vlm=config.vlm_second_opinion,
                          executor=executor, desc=f"ablation {task}",
-                         progress=progress, ideal_sensing=config.ideal_sensing) if jobs else []
+                         progress=progress, ideal_sensing=config.ideal_sensing,
+                         store=store if config.reuse_assessments else None) if jobs else []
     seconds["classify"] = time.perf_counter() - t0
     objects = _objects(sliders, outcomes, measured, {r.index: r for r in reports})
     return {"n_objects": len(tools), "n_refused_draws": refused, "draws_from_cache": from_cache,
             "seeds": seeds, "n_observed": n_observed, **ablation_summary(objects, model),
             "classification_errors": [r.error for r in reports if r.error is not None][:5],
-            "seconds": seconds, "rollouts_run": result.n_run,
+            "seconds": seconds, "assessments_replayed": sum(r.replayed for r in reports),
+            "rollouts_run": result.n_run,
             "rollouts_from_store": result.n_skipped, "objects": objects}
 
 

@@ -92,6 +92,10 @@ class BenchConfig:
             or ``"heldout"`` (the held-out set of ``toolanalogy_envs.objects.heldout``, 30
             objects per task, nothing tuned on them); a key of
             :data:`~toolanalogy_reasoner.ground_truth.OBJECT_SETS`.
+        reuse_assessments: Keep Ours' finished assessments in the store's assessment table
+            and replay them where the code, the model, the object and the seed are the same
+            (:mod:`~toolanalogy_reasoner.benchmark.assessment_store`): a killed run resumes,
+            a repeated one redoes nothing. False recomputes every one (and keeps none).
         quick: This is a ``--quick`` run (recorded in the outputs).
     """
 
@@ -125,6 +129,7 @@ class BenchConfig:
     ablation_seed: int = 0
     ideal_sensing: bool = False
     object_set: str = "library"
+    reuse_assessments: bool = True
     quick: bool = False
 
     def __post_init__(self) -> None:

@@ -30,6 +30,12 @@ from toolanalogy_envs import make_tool
 from toolanalogy_envs.errors import ToolAnalogyError
 from toolanalogy_envs.tool import Tool
 from toolanalogy_reasoner.baselines.base import Baseline, Ranking, SeedRankings
+from toolanalogy_reasoner.benchmark.assessment_store import (
+    AssessmentStore,
+    assessment_key,
+    model_digest,
+    package_code_version,
+)
 from toolanalogy_reasoner.candidates import candidate_scene
 from toolanalogy_reasoner.perception import IDEAL, REALISTIC
 from toolanalogy_reasoner.pipeline import CandidateReport, Selector
@@ -42,6 +48,7 @@ from toolanalogy_reasoner.sweeps import (
     SerialExecutor,
     WorkerContext,
 )
+from toolanalogy_reasoner.vlm.client import EndpointNotConfiguredError, VLMClient
 
 __all__ = ["NOT_OBSERVED", "Assessment", "AssessJob", "OursMethod", "assess_all",
            "rank_reports"]
@@ -64,6 +71,8 @@ class Assessment:
         wall: Wall time of the assessment in its worker [s].
         error: ``"Type: message"`` when the observation failed, else None.
         traceback: Its traceback, else None.
+        replayed: It was read from the store's assessment table, not computed in this run
+            (its ``seconds`` and ``wall`` are those of the run that computed it).
     """
 
     index: int
@@ -82,6 +91,7 @@ class Assessment:
     wall: float = 0.0
     error: str | None = None
     traceback: str | None = None
+    replayed: bool = False
 
     @classmethod
     def from_report(cls, index: int, report: CandidateReport, wall: float) -> Assessment:
@@ -160,22 +170,91 @@ def _assessment(index: int, outcome: JobOutcome) -> Assessment:
 def assess_all(model_path: pathlib.Path | str, task: str,
                jobs: Sequence[tuple[int, str | Tool, int]], *, method: str, vlm: bool,
                executor: Executor, desc: str, progress: bool,
-               ideal_sensing: bool = False) -> list[Assessment]:
+               ideal_sensing: bool = False,
+               store: str | pathlib.Path | None = None) -> list[Assessment]:
     """Observe, weigh and classify ``(index, object, seed)`` jobs on the executor (one job in
-    this process); the assessments by index. Sensing is realistic unless ``ideal_sensing``."""
-    job = AssessJob(str(model_path), method, vlm, ideal_sensing)
-    context = WorkerContext(job, {str(i): obj for i, obj, _seed in jobs})
-    specs = [JobSpec(key=str(i), task=task, tool_hash=str(i), mass=None, seed=int(seed))
-             for i, _obj, seed in jobs]
-    runner = executor if len(jobs) > 1 else SerialExecutor()
+    this process); the assessments by index. Sensing is realistic unless ``ideal_sensing``.
+
+    With a ``store`` (the sweep store's file), finished assessments are kept in its
+    assessment table (:mod:`~toolanalogy_reasoner.benchmark.assessment_store`) and replayed
+    for jobs whose key is there, so a killed or repeated run redoes none. While a VLM endpoint
+    is configured (``vlm`` and :meth:`VLMClient.from_env` finds one) nothing is kept or
+    replayed: an outside model's answer is not the code's.
+    """
+    cache, keys = _open_cache(store, model_path, task, jobs, method, vlm, ideal_sensing)
     out: list[Assessment] = []
-    with tqdm(total=len(jobs), desc=desc, unit="object", disable=not progress,
-              dynamic_ncols=True) as bar:
-        for outcome in runner.run(context, specs):
-            out.append(_assessment(int(outcome.key), outcome))
-            bar.update(1)
+    stored = cache.get_many(k for k, _h in keys.values()) if cache is not None else {}
+    todo = [job for job in jobs if job[0] not in keys or keys[job[0]][0] not in stored]
+    for i, _obj, _seed in jobs:
+        if i in keys and keys[i][0] in stored:
+            out.append(Assessment(index=i, **_fields(stored[keys[i][0]]), replayed=True))
+    job = AssessJob(str(model_path), method, vlm, ideal_sensing)
+    context = WorkerContext(job, {str(i): obj for i, obj, _seed in todo})
+    specs = [JobSpec(key=str(i), task=task, tool_hash=str(i), mass=None, seed=int(seed))
+             for i, _obj, seed in todo]
+    seeds = {i: int(seed) for i, _obj, seed in todo}
+    runner = executor if len(todo) > 1 else SerialExecutor()
+    try:
+        with tqdm(total=len(jobs), initial=len(jobs) - len(todo), desc=desc, unit="object",
+                  disable=not progress, dynamic_ncols=True) as bar:
+            for outcome in runner.run(context, specs) if todo else ():
+                got = _assessment(int(outcome.key), outcome)
+                out.append(got)
+                if cache is not None and got.error is None:
+                    fields = dataclasses.asdict(got)
+                    del fields["index"], fields["replayed"]
+                    key, object_hash = keys[got.index]
+                    cache.put(key, task, object_hash, seeds[got.index], fields)
+                bar.update(1)
+    finally:
+        if cache is not None:
+            cache.close()
     _SELECTORS.clear()  # the ones this process built (serial runs); workers exit with the pool
     return sorted(out, key=lambda a: a.index)
+
+
+def _fields(stored: Mapping[str, Any]) -> dict[str, Any]:
+    """Assessment fields from their stored JSON form."""
+    fields = dict(stored)
+    fields["unchecked"] = tuple(fields.get("unchecked", ()))
+    fields.pop("replayed", None)
+    return fields
+
+
+def _hash_of(obj: str | Tool) -> str:
+    """The content hash of a candidate given by library name or as a Tool."""
+    return (make_tool(obj) if isinstance(obj, str) else obj).content_hash
+
+
+def _vlm_configured() -> bool:
+    """Whether a VLM endpoint is configured (then the Selector may ask it)."""
+    try:
+        VLMClient.from_env()
+    except EndpointNotConfiguredError:
+        return False
+    return True
+
+
+def _label_of(obj: str | Tool) -> str:
+    return obj if isinstance(obj, str) else str(obj.name)
+
+
+def _open_cache(store: str | pathlib.Path | None, model_path: pathlib.Path | str, task: str,
+                jobs: Sequence[tuple[int, str | Tool, int]], method: str, vlm: bool,
+                ideal_sensing: bool
+                ) -> tuple[AssessmentStore | None, dict[int, tuple[str, str]]]:
+    """The assessment table and every job's ``(key, object hash)``, or (None, {}) when
+    nothing is kept."""
+    if store is None or not jobs or (vlm and _vlm_configured()):
+        return None, {}
+    model, code = model_digest(model_path), package_code_version()
+    keys = {}
+    for i, obj, seed in jobs:
+        object_hash = _hash_of(obj)
+        keys[i] = (assessment_key(task, object_hash, _label_of(obj), seed, method=method,
+                                  ideal_sensing=ideal_sensing, model=model, code=code),
+                   object_hash)
+    return AssessmentStore(store), keys
 
 
 def rank_reports(reports: Iterable[Assessment | Mapping[str, Any]]) -> list[str]:
@@ -206,6 +285,8 @@ class OursMethod(Baseline):
         setup_seconds: Training time [s], recorded beside the rankings.
         ideal_sensing: The simulator's exact signals instead of the sensor models (default
             realistic sensing, :mod:`~toolanalogy_reasoner.perception.sensors`).
+        store: The sweep store's file, whose assessment table keeps finished assessments
+            (:func:`assess_all`); None keeps none.
     """
 
     method = "ours"
@@ -213,10 +294,11 @@ class OursMethod(Baseline):
 
     def __init__(self, model_path: pathlib.Path | str, *, label: str, method: str, vlm: bool,
                  executor: Executor, setup_seconds: float | None = None,
-                 ideal_sensing: bool = False) -> None:
+                 ideal_sensing: bool = False,
+                 store: str | pathlib.Path | None = None) -> None:
         self.model_path, self.label, self.optimiser = pathlib.Path(model_path), label, method
         self.vlm, self.executor, self.setup_seconds = vlm, executor, setup_seconds
-        self.ideal_sensing = bool(ideal_sensing)
+        self.ideal_sensing, self.store = bool(ideal_sensing), store
 
     def _rank(self, task: str, candidates: list[Any], source: Any, *, seed: int) -> Ranking:
         return self.rank_seeds(task, candidates, source, seeds=[seed]).rankings[-1]
@@ -231,7 +313,7 @@ class OursMethod(Baseline):
         t0 = time.perf_counter()
         results = assess_all(self.model_path, task, jobs, method=self.optimiser, vlm=self.vlm,
                              executor=self.executor, desc=f"ours {task}", progress=progress,
-                             ideal_sensing=self.ideal_sensing)
+                             ideal_sensing=self.ideal_sensing, store=self.store)
         elapsed = time.perf_counter() - t0
         errors = [r for r in results if r.error is not None]
         if errors:
@@ -264,7 +346,8 @@ class OursMethod(Baseline):
             reports.append({r.name: r.summary() for r in mine})
             per_object += times
         details = {"orders": orders, "reports": reports, "wall_seconds": elapsed,
-                   "setup_seconds": self.setup_seconds, "stage_seconds": stage_means(results)}
+                   "setup_seconds": self.setup_seconds, "stage_seconds": stage_means(results),
+                   "assessments_replayed": sum(r.replayed for r in results)}
         return SeedRankings(tuple(rankings), tuple(per_object), details)
 
 

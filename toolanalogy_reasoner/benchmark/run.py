@@ -186,7 +186,8 @@ def _method(name: str, task: str, trained: pipeline.TrainResult | None, config: 
         return OursMethod(out / "models" / f"{task}.json", label=label,
                           method=config.classifier, vlm=config.vlm_second_opinion,
                           executor=executor, setup_seconds=trained.timings.get("total"),
-                          ideal_sensing=config.ideal_sensing)
+                          ideal_sensing=config.ideal_sensing,
+                          store=store if config.reuse_assessments else None)
     if name == "gt_object":
         return make_baseline(name, seeds=config.gt_seeds, store=store, executor=executor)
     return make_baseline(name)

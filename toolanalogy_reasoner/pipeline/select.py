@@ -111,12 +111,21 @@ def default_fit_config(task: str) -> FitConfig:
     draw (10 edited spoons: similar medians, one 0.66 rad angle error with it, at most 0.10
     without) and keeps the default.
 
+    Every task fits the model's non-causal geometric features too, as nuisance sliders
+    (``nuisance=True``; reach has none). Measured on development draws of the ablation's
+    generator (seed 7001; non-causal sliders uniform over their edit range), from one view
+    and a lift each: on 60 scoop objects the median error of the bowl curvature fell from 1.00
+    to 0.44 sweep steps and those of the other causal features by a third to a half, verdicts
+    right 66.7 -> 70.0 % (CPU per object 5.2 -> 7.7 s); on 40 pull objects the medians fell
+    slightly (shaft length 0.22 -> 0.17 steps), verdicts right 90.0 -> 87.5 % (one object;
+    5.3 -> 6.2 s).
+
     Raises:
         UnknownTaskError: An unknown task (a :class:`PipelineError`).
     """
     if lookup_task(task).name == "reach":
-        return FitConfig(foreshortening=False)
-    return FitConfig()
+        return FitConfig(foreshortening=False, nuisance=True)
+    return FitConfig(nuisance=True)
 
 
 def classifier_for(model: CausalModel, config: FitConfig | None = None) -> ChamferClassifier:

@@ -167,8 +167,11 @@ class ChamferClassifier:
             or a sequence), e.g. ``toolanalogy_reasoner.editing.features_for(tool)``.
         working_ranges: ``{causal feature: (lo, hi)}`` physical working ranges [unit]; the
             keys are the causal features.
-        fit_features: Geometric features whose sliders are fitted; default the causal
-            geometric features (non-causal ones stay at the source value, as in the paper).
+        fit_features: Geometric features whose sliders are fitted and judged; default the
+            causal geometric features.
+        nuisance_features: Geometric features fitted too but never judged; default, with
+            ``config.nuisance``, every other geometric feature of ``features``, else none
+            (they stay at the source value, as in the paper).
         config: :class:`FitConfig`.
         editor: ``editor(tool, {Feature: slider}) -> Tool``; default
             :func:`toolanalogy_reasoner.editing.edit`.
@@ -187,6 +190,7 @@ class ChamferClassifier:
         working_ranges: Mapping[str, Sequence[float] | None],
         *,
         fit_features: Sequence[str] | None = None,
+        nuisance_features: Sequence[str] | None = None,
         config: FitConfig = _DEFAULT_CONFIG,
         editor: Editor | None = None,
         rule: DecisionRule | None = None,
@@ -198,7 +202,12 @@ class ChamferClassifier:
         self.working_ranges = self._checked_ranges(working_ranges)
         if fit_features is None:
             fit_features = [n for n in self.working_ranges if table[n].kind == "geometric"]
-        for name in fit_features:
+        judged = tuple(fit_features)
+        if nuisance_features is None:
+            nuisance_features = ([n for n, f in table.items()
+                                  if f.kind == "geometric" and n not in judged]
+                                 if config.nuisance else [])
+        for name in (*judged, *nuisance_features):
             if name not in table:
                 raise ClassificationError(f"fit feature {name!r} is unknown; features are: "
                                           f"{', '.join(table)}")
@@ -206,7 +215,13 @@ class ChamferClassifier:
                 raise ClassificationError(
                     f"feature {name!r} is {table[name].kind}, not geometric: a point cloud "
                     "cannot show it; pass its estimate to classify(..., physical={...})")
-        self.fit_features: tuple[str, ...] = tuple(fit_features)
+        #: The fitted features whose values the rule judges.
+        self.judged_features: tuple[str, ...] = judged
+        #: The fitted features whose values are never judged (after the judged ones).
+        self.nuisance_features: tuple[str, ...] = tuple(
+            n for n in dict.fromkeys(nuisance_features) if n not in judged)
+        #: Every fitted slider, in slider order: the judged features, then the nuisance ones.
+        self.fit_features: tuple[str, ...] = judged + self.nuisance_features
         self.rule: DecisionRule = rule or WorkingRangeRule({
             f: FeatureRange(lo, hi, str(table[f].unit), *self.open_ends(f))
             for f, (lo, hi) in self.working_ranges.items()})
@@ -266,6 +281,13 @@ class ChamferClassifier:
                     f"the model's causal feature {rec.name!r} is not a feature of "
                     f"{base!r} (known: {', '.join(features)}); pass features=... with it")
             ranges[rec.name] = rec.working_range
+        config = kwargs.get("config", _DEFAULT_CONFIG)
+        if config.nuisance and "nuisance_features" not in kwargs:
+            # the model's own non-causal features (the editor's table may hold more, some of
+            # them editing the same dimensions as a model feature)
+            kwargs["nuisance_features"] = [
+                rec.name for rec in model.features if not rec.causal and rec.name in features
+                and features[rec.name].kind == "geometric"]
         return cls(source_tool, features, ranges, **kwargs)
 
     # ------------------------------------------------------------------ preparation
@@ -277,7 +299,7 @@ class ChamferClassifier:
         """The sequential search's multi-start candidates, built once per classifier
         (:func:`~.sequential.start_nodes`)."""
         if self._starts is None:
-            self._starts = start_nodes(self._maker)
+            self._starts = start_nodes(self._maker, len(self.judged_features))
         return self._starts
 
     def surface_model(self) -> SurfaceModel:
@@ -481,7 +503,7 @@ class ChamferClassifier:
         if estimates is None:
             estimates = self._estimates(mass, physical)
         values: dict[str, Estimate] = {
-            n: Measured(float(self.features[n].measure(fit.tool))) for n in self.fit_features}
+            n: Measured(float(self.features[n].measure(fit.tool))) for n in self.judged_features}
         values.update(estimates)
         d = self.rule.decide(values)
         seconds = (time.perf_counter() - started if started is not None

@@ -109,6 +109,14 @@ class FitConfig:
             prediction, no edit); the best is edited and kept if it lowers the objective.
         joint_tolerance: A joint search stops once a kept step lowers the objective by less
             than this [m].
+        nuisance: Also fit the source tool's other geometric features (the non-causal ones,
+            :attr:`ChamferClassifier.nuisance_features`), whose values are fitted but never
+            judged. An object differs from the source in those too (a wider spoon head, a
+            thicker blade); held at the source value they leave the causal sliders to absorb
+            the difference. The multi-start lattice spans the causal sliders only; the nuisance
+            sliders start at the source value and join the grid passes and the refinement
+            (so a fit costs about ``k_all / k_causal`` times as much). The fast optimiser's
+            lattice and the joint optimiser span them all.
         seed: Seed of every Generator the fit uses (subsampling and surface sampling).
     """
 
@@ -160,6 +168,7 @@ class FitConfig:
     joint_max_step: float = 0.25
     joint_scales: tuple[float, ...] = (1.0, 2.0, 4.0)
     joint_tolerance: float = 1e-7
+    nuisance: bool = False
     seed: int = 0
 
     def __post_init__(self) -> None:

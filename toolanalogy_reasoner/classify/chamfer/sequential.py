@@ -39,24 +39,26 @@ __all__ = ["refine", "search_sequential", "start_nodes"]
 Scored = tuple[float, Candidate, np.ndarray]
 
 
-def start_nodes(maker: CandidateMaker) -> list[Candidate]:
+def start_nodes(maker: CandidateMaker, spanned: int | None = None) -> list[Candidate]:
     """The multi-start candidates: the source tool first, then the nodes of a coarse lattice at
     bin centres of each slider's range (``start_levels`` per slider, at most ``start_cap``
-    nodes); nodes the editor refuses are left out."""
+    nodes); nodes the editor refuses are left out. The lattice spans the first ``spanned``
+    sliders (default all); the others stay at the source value."""
     cfg = maker.config
     k = len(maker.fit_features)
+    span = k if spanned is None else max(0, min(int(spanned), k))
     source = maker.candidate((0.0,) * k)
     assert source is not None
     nodes = [source]
     per_axis = 0
-    if k and cfg.start_levels > 1:
-        per_axis = min(cfg.start_levels, int(math.floor(cfg.start_cap ** (1.0 / k) + 1e-9)))
+    if span and cfg.start_levels > 1:
+        per_axis = min(cfg.start_levels, int(math.floor(cfg.start_cap ** (1.0 / span) + 1e-9)))
     if per_axis > 1:
         levels = [-1.0 + (2 * i + 1) / per_axis for i in range(per_axis)]
-        for sliders in itertools.product(levels, repeat=k):
-            if all(abs(v) < 1e-9 for v in sliders):
+        for head in itertools.product(levels, repeat=span):
+            if all(abs(v) < 1e-9 for v in head):
                 continue  # the source, already first
-            cand = maker.candidate(sliders)
+            cand = maker.candidate((*head, *(0.0,) * (k - span)))
             if cand is not None:
                 nodes.append(cand)
     return nodes
