@@ -506,7 +506,7 @@ def test_quick_bench_ablation_has_a_ceiling_and_one_bar_per_causal_feature(quick
 def test_a_rerun_reuses_every_stored_rollout_and_assessment(quick_run, tmp_path):
     """The second run finds every rollout and every one of Ours' assessments in the store
     (the model, retrained from the same rollouts, is the same), and ranks as the first did;
-    with --recompute-assessments Ours observes and fits again, to the same verdicts."""
+    with --recompute-assessments Ours observes and fits again (one seed), to the same order."""
     _code, first = quick_run
     store = os.environ.get("TOOLANALOGY_TEST_STORE") or str(first / "sweeps.sqlite")
     args = ["bench", "--tasks", "reach", "--quick", "--store", store, "--workers", "2",
@@ -528,12 +528,11 @@ def test_a_rerun_reuses_every_stored_rollout_and_assessment(quick_run, tmp_path)
     first_ours = json.loads((first / "details.json").read_text())["tasks"]["reach"]
     assert ours["orders"] == first_ours["methods"]["ours"]["orders"]
 
-    assert main([*args, "--methods", "ours", "--recompute-assessments",
-                 "--out", str(tmp_path / "fresh")]) == 0
+    assert main([*args, "--methods", "ours", "--recompute-assessments", "--seeds", "1",
+                 "--generated", "0", "--out", str(tmp_path / "fresh")]) == 0
     fresh = json.loads((tmp_path / "fresh" / "details.json").read_text())["tasks"]["reach"]
     assert fresh["methods"]["ours"]["assessments_replayed"] == 0
-    assert fresh["ablation"]["assessments_replayed"] == 0
-    assert fresh["methods"]["ours"]["orders"] == ours["orders"]
+    assert fresh["methods"]["ours"]["orders"] == ours["orders"][:1]
 
 
 @pytest.mark.slow

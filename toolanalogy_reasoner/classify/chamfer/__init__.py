@@ -4,7 +4,10 @@ Given a single-view point cloud of a novel object, the classifier edits the sour
 causal geometric features (through the semantic editor's sliders) until the edited tool's
 surface best matches the cloud by Chamfer distance, reads each causal feature's physical value
 off the fitted tool with ``Feature.measure``, and calls the object suitable only if every
-causal value lies inside the working range that causal discovery found. Mass is not visible
+causal value lies inside the working range that causal discovery found. With
+``FitConfig(nuisance=True)`` (the pipeline's default) the source tool's non-causal geometric
+features are fitted too, so that what the object does differently there (a wider head) is not
+absorbed by the causal sliders; their values are never judged. Mass is not visible
 in a point cloud: it comes in separately (an estimate in kg, e.g. from lifting the object and
 reading joint torques) and is checked against the mass working range.
 

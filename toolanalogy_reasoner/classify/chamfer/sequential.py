@@ -3,13 +3,13 @@
 Three stages, with a better start and a continuous finish than the paper's:
 
 (a) **Multi-start.** The source and every node of a coarse slider lattice (bin centres,
-    ``start_levels`` per slider, built once per classifier: :func:`start_nodes`) are aligned on
-    their own, and the best node starts the search. From the source alone, an object whose
-    blade is longer than its shaft gets the source's shaft laid along its blade (PCA's major
-    axis), and the grid search then ends at a range bound (measured: the gross misfits of the
-    held-out sticks, angle at its end and diameter 8-15 steps off, all had this; their true
+    ``start_levels`` per causal slider, built once per classifier: :func:`start_nodes`) are
+    aligned on their own, and the best node starts the search. From the source alone, an object
+    whose blade is longer than its shaft gets the source's shaft laid along its blade (PCA's
+    major axis), and the grid search then ends at a range bound (measured: the gross misfits of
+    the held-out sticks, angle at its end and diameter 8-15 steps off, all had this; their true
     sliders scored 3 mm against 16-20 mm for the fit).
-(b) **The paper's grid.** For each causal feature in turn its slider is sampled on a uniform
+(b) **The paper's grid.** For each fitted feature in turn its slider is sampled on a uniform
     grid (``grid_values``, 11 by default); each candidate is edited, sampled, re-aligned with a
     few ICP iterations (from the old pose and from the centroid-matched one, the better) and
     scored, and the best value is kept before moving to the next feature; the whole sweep runs
