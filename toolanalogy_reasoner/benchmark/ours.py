@@ -248,9 +248,15 @@ def _open_cache(store: str | pathlib.Path | None, model_path: pathlib.Path | str
     if store is None or not jobs or (vlm and _vlm_configured()):
         return None, {}
     model, code = model_digest(model_path), package_code_version()
+    by_name: dict[str, str] = {}  # a library object is built once, not once per seed
     keys = {}
     for i, obj, seed in jobs:
-        object_hash = _hash_of(obj)
+        if not isinstance(obj, str):
+            object_hash = _hash_of(obj)
+        else:
+            if obj not in by_name:
+                by_name[obj] = _hash_of(obj)
+            object_hash = by_name[obj]
         keys[i] = (assessment_key(task, object_hash, _label_of(obj), seed, method=method,
                                   ideal_sensing=ideal_sensing, model=model, code=code),
                    object_hash)
