@@ -301,6 +301,12 @@ def test_setup_errors_name_the_fix(stick, features):
     with pytest.raises(ClassificationError, match="FitConfig.mode"):
         FitConfig(mode="se4")
 
+    def refusing(tool, sliders):
+        raise ReasonerError("these two sliders edit the same dimension")
+
+    with pytest.raises(ClassificationError, match="refuses the source tool itself"):
+        ChamferClassifier(stick, features, RANGES, editor=refusing).start_nodes()
+
 
 def test_from_model_uses_the_causal_features_and_their_ranges(stick):
     model = CausalModel("pull", "hockey_stick", "offline", (

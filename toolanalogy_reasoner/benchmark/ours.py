@@ -162,9 +162,7 @@ def _assessment(index: int, outcome: JobOutcome) -> Assessment:
     if outcome.error is not None:  # the job itself failed (a crashed worker, a bad model)
         last = outcome.error.strip().splitlines()[-1] if outcome.error.strip() else "error"
         return Assessment(index=index, error=last, traceback=outcome.error)
-    fields = dict(outcome.metrics)
-    fields["unchecked"] = tuple(fields.get("unchecked", ()))
-    return Assessment(index=index, **fields)
+    return Assessment(index=index, **_fields(outcome.metrics))
 
 
 def assess_all(model_path: pathlib.Path | str, task: str,
@@ -182,12 +180,11 @@ def assess_all(model_path: pathlib.Path | str, task: str,
     replayed: an outside model's answer is not the code's.
     """
     cache, keys = _open_cache(store, model_path, task, jobs, method, vlm, ideal_sensing)
-    out: list[Assessment] = []
     stored = cache.get_many(k for k, _h in keys.values()) if cache is not None else {}
-    todo = [job for job in jobs if job[0] not in keys or keys[job[0]][0] not in stored]
-    for i, _obj, _seed in jobs:
-        if i in keys and keys[i][0] in stored:
-            out.append(Assessment(index=i, **_fields(stored[keys[i][0]]), replayed=True))
+    replayed = {i: stored[key] for i, (key, _h) in keys.items() if key in stored}
+    out = [Assessment(index=i, **_fields(fields), replayed=True)
+           for i, fields in replayed.items()]
+    todo = [job for job in jobs if job[0] not in replayed]
     job = AssessJob(str(model_path), method, vlm, ideal_sensing)
     context = WorkerContext(job, {str(i): obj for i, obj, _seed in todo})
     specs = [JobSpec(key=str(i), task=task, tool_hash=str(i), mass=None, seed=int(seed))
@@ -200,11 +197,9 @@ def assess_all(model_path: pathlib.Path | str, task: str,
             for outcome in runner.run(context, specs) if todo else ():
                 got = _assessment(int(outcome.key), outcome)
                 out.append(got)
-                if cache is not None and got.error is None:
-                    fields = dataclasses.asdict(got)
-                    del fields["index"], fields["replayed"]
+                if cache is not None and got.error is None:  # the worker's JSON fields
                     key, object_hash = keys[got.index]
-                    cache.put(key, task, object_hash, seeds[got.index], fields)
+                    cache.put(key, task, object_hash, seeds[got.index], outcome.metrics)
                 bar.update(1)
     finally:
         if cache is not None:
@@ -214,10 +209,10 @@ def assess_all(model_path: pathlib.Path | str, task: str,
 
 
 def _fields(stored: Mapping[str, Any]) -> dict[str, Any]:
-    """Assessment fields from their stored JSON form."""
+    """Assessment fields (no index) from their JSON form: a worker's result or a stored one."""
     fields = dict(stored)
     fields["unchecked"] = tuple(fields.get("unchecked", ()))
-    fields.pop("replayed", None)
+    fields.pop("replayed", None)  # whoever reads it decides
     return fields
 
 

@@ -32,6 +32,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from toolanalogy_reasoner.classify.chamfer.objective import Candidate, CandidateMaker, Problem
+from toolanalogy_reasoner.errors import ClassificationError
 
 __all__ = ["refine", "search_sequential", "start_nodes"]
 
@@ -48,7 +49,11 @@ def start_nodes(maker: CandidateMaker, spanned: int | None = None) -> list[Candi
     k = len(maker.fit_features)
     span = k if spanned is None else max(0, min(int(spanned), k))
     source = maker.candidate((0.0,) * k)
-    assert source is not None
+    if source is None:
+        raise ClassificationError(
+            f"the editor refuses the source tool itself with the sliders {maker.fit_features} "
+            "at 0; two of them likely edit the same dimension: fit fewer features "
+            "(fit_features=..., nuisance_features=...)")
     nodes = [source]
     per_axis = 0
     if span and cfg.start_levels > 1:
