@@ -250,6 +250,44 @@ def test_nuisance_sliders_keep_a_different_blade_from_biasing_the_causal_values(
     assert after < 0.5 * before and after < 0.15, (before, after)
 
 
+def test_racing_the_starts_finds_spoons_whose_best_start_node_misleads():
+    """Spoons that differ from the source in the causal and the nuisance sliders (drawn here,
+    seed 5). The lattice nodes hold the nuisance sliders at the source value, so the node with
+    the lowest aligned cost can lie far from the object's causal sliders; the race (one short
+    refinement of the best 24 nodes, ``FitConfig.race_starts``) ranks them after that
+    refinement. Measured on two of the five: without it 6.9 sweep steps off (bowl curvature),
+    with it 0.6-0.7 steps, at a lower cost."""
+    spoon = make_tool("wooden_spoon")
+    feats = features_for(spoon)
+    causal = ("head_bowl_curvature", "handle_to_head_angle", "handle_length",
+              "handle_cross_section_thickness")
+    nuisance = ("head_width", "head_length")
+    ranges = {n: (feats[n].lo, feats[n].hi) for n in causal}
+    rng = np.random.default_rng(5)
+    views = []
+    for _ in range(5):
+        sliders = {n: float(rng.uniform(-1.0, 1.0)) for n in (*causal, *nuisance)}
+        truth = edit(spoon, {feats[n]: s for n, s in sliders.items()})
+        pose = np.eye(4)
+        pose[:3, :3] = rotation_z(rng.uniform(-math.pi, math.pi))
+        mesh = truth.mesh.copy()
+        mesh.apply_transform(pose)
+        views.append((truth, synthetic_view(mesh, CAMERA, 1024, rng, noise=0.001),
+                      float(mesh.bounds[0, 2])))
+    for truth, cloud, support in views[3:]:
+        result = {}
+        for race in (0, FitConfig().race_starts):
+            clf = ChamferClassifier(spoon, feats, ranges, nuisance_features=nuisance,
+                                    config=FitConfig(race_starts=race))
+            fit = clf.fit(cloud, camera=CAMERA, method="sequential", support_height=support)
+            error = max(abs(feats[n].measure(fit.tool) - feats[n].measure(truth))
+                        / ((feats[n].hi - feats[n].lo) / 10) for n in causal)
+            result[race] = (fit.chamfer, error)
+        (plain_cost, plain_error), (raced_cost, raced_error) = result.values()
+        assert plain_error > 3.0 and raced_error < 1.0, result
+        assert raced_cost < plain_cost
+
+
 def test_the_fit_is_deterministic(classifier, held_out):
     _, cloud, _ = held_out[3]
     a = classifier.fit(cloud, camera=CAMERA)

@@ -380,7 +380,8 @@ class ChamferClassifier:
             assert self._lattice is not None
             best, transform, edits = search_fast(problem, self._maker, self._lattice)
         else:
-            best, transform, edits = search_sequential(problem, self._maker, self.start_nodes())
+            best, transform, edits = search_sequential(problem, self._maker, self.start_nodes(),
+                                                       race=bool(self.nuisance_features))
         chamfer = problem.final_cost(best.mesh, transform)
         seconds = time.perf_counter() - start
         sliders = {n: float(s) for n, s in zip(self.fit_features, best.sliders, strict=True)}

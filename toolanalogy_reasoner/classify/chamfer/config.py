@@ -67,6 +67,20 @@ class FitConfig:
             only (the paper's plain sequential search).
         start_cap: Most multi-start nodes (fewer levels per slider when there are many).
         start_keep: Best starts the sequential search is run from; the best result wins.
+        race_starts: With nuisance sliders, the multi-start nodes (the best by coarse cost)
+            that each get one short refinement (``race_sweeps`` coordinate sweeps at
+            ``start_step``) before the start is chosen, by the refined cost; 0 ranks the
+            nodes by their aligned cost alone, as fits without nuisance sliders always do.
+            A node's own cost misleads when the object also differs in the nuisance sliders,
+            which the nodes hold at the source value: on development draws of the ablation's
+            generator (seed 7001), the node nearest a misfitted spoon's true sliders ranked
+            13th to 25th of 81, and refining from it reached 1.5-2 mm against 4-5.5 mm from
+            the top node. With the race (24): scoop verdicts from pixels 70.0 -> 76.7 % of 60
+            objects (bowl curvature error p90 3.8 -> 1.8 sweep steps, CPU 7.7 -> 8.7 s per
+            object), pull 87.5 -> 90.0 % of 40 (6.2 -> 6.8 s). Reach has no nuisance
+            sliders, and racing its boxes' nodes made it worse (78.7 -> 73.8 %; footprint
+            error p90 1.2 -> 3.9 steps).
+        race_sweeps: Coordinate sweeps of each raced node's short refinement.
         refine_steps: Slider steps of the final continuous refinement (a coordinate search
             with parabolic interpolation, halving the step), after the grid search; empty for
             none. The grid's own spacing (0.2 of a slider for 11 values) is one step of the
@@ -153,6 +167,8 @@ class FitConfig:
     start_levels: int = 3
     start_cap: int = 81
     start_keep: int = 1
+    race_starts: int = 24
+    race_sweeps: int = 1
     refine_steps: tuple[float, ...] = (0.1, 0.05, 0.025)
     refine_icp_iterations: int = 4
     refine_sweeps: int = 8
@@ -192,6 +208,9 @@ class FitConfig:
         if self.start_levels < 0 or self.start_keep < 1 or self.start_cap < 1:
             raise ClassificationError("FitConfig.start_levels must be >= 0 and start_keep, "
                                       "start_cap >= 1")
+        if self.race_starts < 0 or self.race_sweeps < 1:
+            raise ClassificationError("FitConfig.race_starts must be >= 0 and race_sweeps "
+                                      ">= 1")
         if not (0.0 < self.jacobian_step <= 0.5 and 0.0 < self.joint_max_step <= 2.0):
             raise ClassificationError("FitConfig.jacobian_step must be in (0, 0.5] and "
                                       "joint_max_step in (0, 2] (slider units)")

@@ -4,7 +4,11 @@ Three stages, with a better start and a continuous finish than the paper's:
 
 (a) **Multi-start.** The source and every node of a coarse slider lattice (bin centres,
     ``start_levels`` per causal slider, built once per classifier: :func:`start_nodes`) are
-    aligned on their own, and the best node starts the search. From the source alone, an object
+    aligned on their own, and the best node starts the search. With nuisance sliders the best
+    ``race_starts`` nodes by that cost each first get one short refinement (a race), and the
+    best after it starts the search: a node holds the nuisance sliders at the source value, so
+    its own cost can rank a node far from the object's sliders above the one nearest them, and
+    a few coordinate steps let each node shed that bias. From the source alone, an object
     whose blade is longer than its shaft gets the source's shaft laid along its blade (PCA's
     major axis), and the grid search then ends at a range bound (measured: the gross misfits of
     the held-out sticks, angle at its end and diameter 8-15 steps off, all had this; their true
@@ -69,17 +73,18 @@ def start_nodes(maker: CandidateMaker, spanned: int | None = None) -> list[Candi
     return nodes
 
 
-def search_sequential(problem: Problem, maker: CandidateMaker,
-                      nodes: Sequence[Candidate]) -> tuple[Candidate, np.ndarray, int]:
+def search_sequential(problem: Problem, maker: CandidateMaker, nodes: Sequence[Candidate],
+                      race: bool = False) -> tuple[Candidate, np.ndarray, int]:
     """The sequential search from the start ``nodes``: the best candidate, its pose (4, 4) and
-    the live edits made."""
+    the live edits made. ``race``: race the best ``race_starts`` nodes before choosing the
+    start (for fits with nuisance sliders, which the nodes hold at the source value)."""
     cfg = problem.config
     k = len(maker.fit_features)
     if cfg.start_levels == 0 or not k:
         cost, pose = problem.align(nodes[0])
         starts: list[Scored] = [(cost, nodes[0], pose)]
     else:
-        starts = _multistart(problem, nodes)[:cfg.start_keep]
+        starts = _multistart(problem, maker, nodes, race)[:cfg.start_keep]
     best: Scored = (math.inf, nodes[0], np.eye(4))
     for cost, cand, pose in starts:
         # The paper's grid passes, then the continuous refinement from where they end; and the
@@ -96,10 +101,13 @@ def search_sequential(problem: Problem, maker: CandidateMaker,
     return best[1], best[2], problem.edits
 
 
-def _multistart(problem: Problem, nodes: Sequence[Candidate]) -> list[Scored]:
+def _multistart(problem: Problem, maker: CandidateMaker, nodes: Sequence[Candidate],
+                race: bool) -> list[Scored]:
     """Align every node on its own (PCA + a few ICP steps on the coarse points), re-score the
-    best few on the search points; ``(cost, node, pose)`` best first."""
+    best few on the search points and, with ``race``, race them (``race_starts``: one short
+    refinement each); ``(cost, candidate, pose)`` best first."""
     cfg = problem.config
+    racing = cfg.race_starts if race else 0
     coarse = []
     for order, cand in enumerate(nodes):
         cost, pose = problem.align(cand, cfg.coarse_icp_iterations, starts=cfg.coarse_starts,
@@ -107,8 +115,11 @@ def _multistart(problem: Problem, nodes: Sequence[Candidate]) -> list[Scored]:
         coarse.append((cost, order, cand, pose))
     coarse.sort(key=lambda item: (item[0], item[1]))
     out = []
-    for _, order, cand, pose in coarse[:max(1, cfg.start_keep + 1)]:
+    for _, order, cand, pose in coarse[:max(1, cfg.start_keep + 1, racing)]:
         cost, pose = problem.evaluate(cand, pose, cfg.initial_icp_iterations)
+        if racing:
+            cost, cand, pose = refine(problem, maker, (cost, cand, pose), (cfg.start_step,),
+                                      sweeps=cfg.race_sweeps)
         out.append((cost, order, cand, pose))
     out.sort(key=lambda item: (item[0], item[1]))
     return [(c, cand, pose) for c, _, cand, pose in out]
@@ -150,7 +161,7 @@ class _Best:
 
 
 def refine(problem: Problem, maker: CandidateMaker, start: Scored,
-           steps: Sequence[float]) -> Scored:
+           steps: Sequence[float], sweeps: int | None = None) -> Scored:
     """Continuous refinement: a coordinate search with a parabola through each slider's three
     points (the best and one step either side), the step halving through ``steps``.
 
@@ -158,12 +169,13 @@ def refine(problem: Problem, maker: CandidateMaker, start: Scored,
     sub-grid values. After each sweep that helped, pattern moves (Hooke-Jeeves) repeat the
     sweep's net move while it helps: features that trade off against each other (a longer
     shaft with a shorter blade) form diagonal valleys that single coordinates climb slowly.
+    ``sweeps`` caps the sweeps per step (default ``refine_sweeps``).
     """
     cfg = problem.config
     k = len(maker.fit_features)
     best = _Best(*start)
     for h in steps if k else ():
-        for _ in range(cfg.refine_sweeps):
+        for _ in range(cfg.refine_sweeps if sweeps is None else sweeps):
             base, base_cost = best.cand.sliders, best.cost
             for j in range(k):
                 _coordinate_step(problem, maker, best, j, h)
