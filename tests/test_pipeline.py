@@ -418,8 +418,10 @@ def test_held_out_edited_tools_are_recovered_and_judged_like_the_simulator(pull_
     median error of 0.04-0.06 steps and a 90th percentile of 0.24-0.43; the worst value ranged
     from 0.68 to 7.1 steps (a stick fitted in the wrong basin now and then). So: at most
     :data:`MAX_OFF_TOOLS` sticks more than a step off, median within :data:`MAX_MEDIAN_STEPS`,
-    90th percentile within :data:`MAX_P90_STEPS`. On this draw: 1 stick (13, blade_length
-    1.01 steps), median 0.06, 90th percentile 0.30. Broken fits fail it: from the source
+    90th percentile within :data:`MAX_P90_STEPS`. On this draw (3ceacac: nuisance sliders and
+    the raced multi-start): no stick more than a step off, median 0.07, 90th percentile 0.30,
+    21 of 24 clear labels agreed (before the nuisance sliders: 1 stick, 13, with blade_length
+    1.01 steps off; median 0.06, 90th percentile 0.30). Broken fits fail it: from the source
     alone (``start_levels=0``) 4 sticks and a 90th percentile of 1.61; without the continuous
     refinement (``refine_steps=()``) a median of 0.10.
 
