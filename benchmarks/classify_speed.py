@@ -20,8 +20,16 @@ The causal features and working ranges come from ``--model`` files when given; o
 defaults below (the features the issue expects discovery to find; ranges are placeholders,
 which do not change the timing).
 
+``--fit-config pipeline`` (the default) fits with the settings ``select`` and ``bench`` use
+(:func:`~toolanalogy_reasoner.pipeline.select.default_fit_config`: the non-causal geometric
+features as nuisance sliders, and for those fits the raced multi-start); the objects then
+differ from the source in the nuisance sliders too. ``--fit-config paper`` fits the causal
+sliders alone, the others held at the source value, as the paper does (the figures of this
+script before the nuisance sliders).
+
 Usage:
     python benchmarks/classify_speed.py [--tasks pull,scoop,reach] [--objects 5] [--seed 0]
+                                        [--fit-config pipeline|paper]
                                         [--model pull=model_pull.json ...] [--json out.json]
 """
 
@@ -45,7 +53,15 @@ DEFAULT_CAUSAL = {
 CAMERA = np.array([1.2, -0.8, 1.0])  # [m] above and beside the table
 
 
-def _classifier(task: str, model_path: str | None):
+def _fit_config(task: str, which: str):
+    """The FitConfig of ``--fit-config``: the pipeline's for the task, or the paper's."""
+    from toolanalogy_reasoner.classify import FitConfig
+    from toolanalogy_reasoner.pipeline.select import default_fit_config
+
+    return default_fit_config(task) if which == "pipeline" else FitConfig()
+
+
+def _classifier(task: str, model_path: str | None, config):
     from toolanalogy_envs import make_tool
     from toolanalogy_reasoner.classify.chamfer import ChamferClassifier
     from toolanalogy_reasoner.discovery import read_model
@@ -56,13 +72,13 @@ def _classifier(task: str, model_path: str | None):
     if model_path:
         model = read_model(model_path, task=task)
         # The model's own feature records (a suggester's feature need not be in the table).
-        clf = ChamferClassifier.from_model(model, tool)
+        clf = ChamferClassifier.from_model(model, tool, config=config)
         return tool, clf.features, clf
     ranges = {}
     for name in DEFAULT_CAUSAL[task]:
         f = features[name]
         ranges[name] = (f.value(-0.5), f.value(0.5))  # placeholder working range
-    return tool, features, ChamferClassifier(tool, features, ranges)
+    return tool, features, ChamferClassifier(tool, features, ranges, config=config)
 
 
 def _objects(tool, features, names, n: int, rng: np.random.Generator):
@@ -83,13 +99,13 @@ def _objects(tool, features, names, n: int, rng: np.random.Generator):
 
 
 def _run(clf, features, objects, method: str) -> dict[str, object]:
-    walls, cpus, errors = [], [], {n: [] for n in clf.fit_features}
+    walls, cpus, errors = [], [], {n: [] for n in clf.judged_features}
     for truth, cloud in objects:
         c0, w0 = time.process_time(), time.perf_counter()
         result = clf.classify(cloud, camera=CAMERA, mass=float(truth.mass), method=method)
         walls.append(time.perf_counter() - w0)
         cpus.append(time.process_time() - c0)
-        for name in clf.fit_features:
+        for name in clf.judged_features:
             errors[name].append(abs(result.inferred[name] - features[name].measure(truth)))
     return {"median_s": statistics.median(walls), "min_s": min(walls),
             "median_cpu_s": statistics.median(cpus),
@@ -107,6 +123,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0, help="seed of the objects' sliders")
     parser.add_argument("--model", action="append", default=[], metavar="TASK=PATH",
                         help="a causal model file for a task (repeatable)")
+    parser.add_argument("--fit-config", choices=("pipeline", "paper"), default="pipeline",
+                        help="the fit's settings: those of select and bench (nuisance sliders, "
+                             "raced multi-start), or the paper's (causal sliders only) "
+                             "(default: %(default)s)")
     parser.add_argument("--json", metavar="PATH", help="also write the results as JSON")
     args = parser.parse_args(argv)
     os.environ.setdefault("MENAGERIE_ROOT", os.path.join(os.path.dirname(__file__), "..", "..",
@@ -117,11 +137,13 @@ def main(argv: list[str] | None = None) -> int:
     if unknown:
         parser.error(f"unknown task(s) {unknown}; choose from {', '.join(SOURCES)}")
     rng = np.random.default_rng(args.seed)
-    report = {"load_average": list(os.getloadavg()), "cpus": os.cpu_count(), "tasks": {}}
+    report = {"load_average": list(os.getloadavg()), "cpus": os.cpu_count(),
+              "fit_config": args.fit_config, "tasks": {}}
     print(f"load average {report['load_average'][0]:.1f} on {report['cpus']} CPUs "
           "(wall times on a shared machine are inflated; CPU times less so)")
     for task in tasks:
-        tool, features, clf = _classifier(task, models.get(task))
+        tool, features, clf = _classifier(task, models.get(task),
+                                          _fit_config(task, args.fit_config))
         prepare = clf.prepare()
         start = time.perf_counter()
         clf.surface_model()
@@ -129,10 +151,12 @@ def main(argv: list[str] | None = None) -> int:
         objects = _objects(tool, features, clf.fit_features, args.objects, rng)
         results = {m: _run(clf, features, objects, m) for m in ("sequential", "fast", "joint")}
         seq = results["sequential"]
-        print(f"\n{task} ({SOURCES[task]}; fitting {', '.join(clf.fit_features)}; "
-              f"{args.objects} objects)")
+        nuisance = (f" (nuisance: {', '.join(clf.nuisance_features)})"
+                    if clf.nuisance_features else "")
+        print(f"\n{task} ({SOURCES[task]}; fitting {', '.join(clf.fit_features)}{nuisance}; "
+              f"{args.objects} objects, {args.fit_config} fit settings)")
         print(f"  one-off builds (once per model): lattice {prepare:.2f} s, "
-              f"{len(clf.lattice_levels()) ** len(clf.fit_features)} nodes; joint start "
+              f"{len(clf.lattice_levels()) ** len(clf.judged_features)} nodes; joint start "
               f"surfaces {joint_prepare:.2f} s")
         labels = {"sequential": "sequential (paper)", "fast": "fast lattice",
                   "joint": "joint Gauss-Newton"}

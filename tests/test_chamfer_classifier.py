@@ -218,6 +218,26 @@ def test_sequential_search_is_the_paper_procedure_and_slower(stick, features, cl
         assert err < 2 * _step(features[name])
 
 
+def test_the_fast_lattice_spans_the_judged_sliders_only(stick, features, classifier):
+    """With nuisance sliders, the fast optimiser's lattice spans the judged sliders and holds
+    the nuisance ones at the source value, as the sequential search's start lattice does. Over
+    all six fitted sliders the node cap would leave two levels per slider, the edit range's
+    ends, and no node near the source. Sticks edited in their causal sliders (drawn here, seed
+    31) are found within a sweep step."""
+    clf = ChamferClassifier(stick, features, RANGES, config=FitConfig(nuisance=True),
+                            nuisance_features=("blade_length", "shaft_diameter",
+                                               "blade_width", "blade_thickness"))
+    np.testing.assert_array_equal(clf.lattice_levels(), classifier.lattice_levels())
+    rng = np.random.default_rng(31)
+    for _ in range(3):
+        truth = edit(stick, {features[n]: float(rng.uniform(-1.0, 1.0)) for n in CAUSAL})
+        cloud, _ = _observe(truth, rng)
+        fit = clf.fit(cloud, camera=CAMERA, method="fast")
+        for name in CAUSAL:
+            err = abs(features[name].measure(fit.tool) - features[name].measure(truth))
+            assert err < _step(features[name]), (name, err)
+
+
 def test_nuisance_sliders_keep_a_different_blade_from_biasing_the_causal_values(stick,
                                                                                features):
     """Sticks that also differ from the source in two non-causal features (blade length and

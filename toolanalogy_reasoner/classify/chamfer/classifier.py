@@ -292,8 +292,9 @@ class ChamferClassifier:
 
     # ------------------------------------------------------------------ preparation
     def lattice_levels(self) -> np.ndarray:
-        """Slider levels (L,) per feature of the fast optimiser's lattice (L^k <= cap)."""
-        return lattice_levels(len(self.fit_features), self.config)
+        """Slider levels (L,) per judged feature of the fast optimiser's lattice (L^k <= cap;
+        the nuisance sliders stay at the source value on it)."""
+        return lattice_levels(len(self.judged_features), self.config)
 
     def start_nodes(self) -> list[Candidate]:
         """The sequential search's multi-start candidates, built once per classifier
@@ -320,7 +321,7 @@ class ChamferClassifier:
             return self.prepare_seconds
         start = time.perf_counter()
         self.start_nodes()
-        self._lattice = build_lattice(self._maker)
+        self._lattice = build_lattice(self._maker, len(self.judged_features))
         self.prepare_seconds = time.perf_counter() - start
         return self.prepare_seconds
 

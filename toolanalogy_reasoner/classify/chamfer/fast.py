@@ -1,7 +1,8 @@
 """The fast optimiser (``method="fast"``): the sequential kind of search on a precomputed lattice.
 
-The joint grid of the causal sliders (at most ``lattice_cap`` nodes: 25 levels per slider for
-two sliders, 5 for four) is edited, sampled and indexed once per classifier
+The joint grid of the judged (causal) sliders (at most ``lattice_cap`` nodes: 25 levels per
+slider for two sliders, 5 for four; nuisance sliders stay at the source value on it, as on the
+sequential search's start lattice) is edited, sampled and indexed once per classifier
 (:func:`build_lattice`), so the lattice stages cost only KD-tree queries and ICP steps, no
 edits:
 
@@ -14,9 +15,14 @@ edits:
 (c) the best node's lattice neighbours are re-aligned more carefully, a quadratic is fitted to
     their costs, and its minimum (a sub-grid slider setting) is edited live once and kept if it
     scores better;
-(d) a short continuous refinement with live edits (``fast_refine_steps``), as the sequential
-    search ends. With four sliders the lattice is too coarse to end on: without (d), 29 of 30
-    held-out sticks had a value more than a sweep step off.
+(d) a short continuous refinement with live edits (``fast_refine_steps``) of every fitted
+    slider, nuisance ones included, as the sequential search ends. With four sliders the
+    lattice is too coarse to end on: without (d), 29 of 30 held-out sticks had a value more
+    than a sweep step off.
+
+A lattice over the nuisance sliders too would leave too few levels per slider: with six
+sliders and the default cap, two levels (the edit range's ends), no node near the source, and
+fits of held-out sticks tens of centimetres off.
 """
 
 from __future__ import annotations
@@ -49,14 +55,18 @@ class Lattice:
     """The fast optimiser's precomputed joint lattice.
 
     Attributes:
-        levels: Slider levels (L,) per feature.
-        nodes: ``{level index per feature (k,): candidate}``; None where the editor refused.
+        levels: Slider levels (L,) per lattice slider.
+        nodes: ``{level index per lattice slider (k,): candidate}``; None where the editor
+            refused.
         seconds: Wall time of the build [s].
+        k: Lattice sliders: the first ``k`` fitted sliders (the judged ones); any later
+            (nuisance) slider is 0, the source value, on every node.
     """
 
     levels: np.ndarray
     nodes: Mapping[Index, Candidate | None]
     seconds: float
+    k: int
 
     def node(self, idx: Index) -> Candidate:
         """A lattice node known to exist."""
@@ -75,22 +85,27 @@ def lattice_levels(k: int, config: FitConfig) -> np.ndarray:
     return np.linspace(-1.0, 1.0, levels)
 
 
-def build_lattice(maker: CandidateMaker) -> Lattice:
-    """Edit, sample and index every node of the lattice; nodes the editor refuses are None
-    (skipped during the search)."""
+def build_lattice(maker: CandidateMaker, k: int | None = None) -> Lattice:
+    """Edit, sample and index every node of the lattice over the first ``k`` fitted sliders
+    (default all; the rest at the source value); nodes the editor refuses are None (skipped
+    during the search)."""
     start = time.perf_counter()
-    k = len(maker.fit_features)
+    n = len(maker.fit_features)
+    k = n if k is None else int(k)
+    if not 0 <= k <= n:
+        raise ClassificationError(f"a lattice over {k} sliders; the fit has {n}")
     levels = lattice_levels(k, maker.config)
-    nodes = {idx: maker.candidate([float(levels[i]) for i in idx])
+    rest = [0.0] * (n - k)
+    nodes = {idx: maker.candidate([*(float(levels[i]) for i in idx), *rest])
              for idx in itertools.product(range(len(levels)), repeat=k)}
-    return Lattice(levels, nodes, time.perf_counter() - start)
+    return Lattice(levels, nodes, time.perf_counter() - start, k)
 
 
 def search_fast(problem: Problem, maker: CandidateMaker,
                 lattice: Lattice) -> tuple[Candidate, np.ndarray, int]:
     """The fast search: the best candidate, its pose (4, 4) and the live edits made."""
     cfg = problem.config
-    k = len(maker.fit_features)
+    k = lattice.k
     start_idx = tuple([int(np.argmin(np.abs(lattice.levels)))] * k)
     if lattice.nodes[start_idx] is None:
         raise ClassificationError("the editor refused the lattice node nearest the source "
@@ -206,8 +221,9 @@ def _polish(problem: Problem, maker: CandidateMaker, lattice: Lattice, best_idx:
             x = quadratic_minimum({o: c for o, (c, _) in table.items()}, k)
             if x is not None and np.abs(x).max() > 0.05:
                 step = float(lattice.levels[1] - lattice.levels[0])
-                sliders = [float(np.clip(s + xi * step, -1.0, 1.0))
-                           for s, xi in zip(best.sliders, x, strict=True)]
+                sliders = [float(v) for v in best.sliders]  # lattice sliders first
+                for j, xi in enumerate(x):
+                    sliders[j] = float(np.clip(sliders[j] + xi * step, -1.0, 1.0))
                 cand = maker.live(problem, sliders)
                 if cand is not None:
                     cost, pose = problem.evaluate(cand, shifted(best_t, best, cand),
