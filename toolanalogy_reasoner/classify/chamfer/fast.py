@@ -59,14 +59,14 @@ class Lattice:
         nodes: ``{level index per lattice slider (k,): candidate}``; None where the editor
             refused.
         seconds: Wall time of the build [s].
-        k: Lattice sliders: the first ``k`` fitted sliders (the judged ones); any later
-            (nuisance) slider is 0, the source value, on every node.
+        spanned: The lattice's sliders: the first ``spanned`` fitted sliders (the judged
+            ones); any later (nuisance) slider is 0, the source value, on every node.
     """
 
     levels: np.ndarray
     nodes: Mapping[Index, Candidate | None]
     seconds: float
-    k: int
+    spanned: int
 
     def node(self, idx: Index) -> Candidate:
         """A lattice node known to exist."""
@@ -85,27 +85,24 @@ def lattice_levels(k: int, config: FitConfig) -> np.ndarray:
     return np.linspace(-1.0, 1.0, levels)
 
 
-def build_lattice(maker: CandidateMaker, k: int | None = None) -> Lattice:
-    """Edit, sample and index every node of the lattice over the first ``k`` fitted sliders
-    (default all; the rest at the source value); nodes the editor refuses are None (skipped
-    during the search)."""
+def build_lattice(maker: CandidateMaker, spanned: int | None = None) -> Lattice:
+    """Edit, sample and index every node of the lattice; nodes the editor refuses are None
+    (skipped during the search). As for :func:`~.sequential.start_nodes`, the lattice spans
+    the first ``spanned`` fitted sliders (default all); the others stay at the source value."""
     start = time.perf_counter()
-    n = len(maker.fit_features)
-    k = n if k is None else int(k)
-    if not 0 <= k <= n:
-        raise ClassificationError(f"a lattice over {k} sliders; the fit has {n}")
-    levels = lattice_levels(k, maker.config)
-    rest = [0.0] * (n - k)
-    nodes = {idx: maker.candidate([*(float(levels[i]) for i in idx), *rest])
-             for idx in itertools.product(range(len(levels)), repeat=k)}
-    return Lattice(levels, nodes, time.perf_counter() - start, k)
+    k = len(maker.fit_features)
+    span = k if spanned is None else max(0, min(int(spanned), k))
+    levels = lattice_levels(span, maker.config)
+    nodes = {idx: maker.candidate([*(float(levels[i]) for i in idx), *(0.0,) * (k - span)])
+             for idx in itertools.product(range(len(levels)), repeat=span)}
+    return Lattice(levels, nodes, time.perf_counter() - start, span)
 
 
 def search_fast(problem: Problem, maker: CandidateMaker,
                 lattice: Lattice) -> tuple[Candidate, np.ndarray, int]:
     """The fast search: the best candidate, its pose (4, 4) and the live edits made."""
     cfg = problem.config
-    k = lattice.k
+    k = lattice.spanned
     start_idx = tuple([int(np.argmin(np.abs(lattice.levels)))] * k)
     if lattice.nodes[start_idx] is None:
         raise ClassificationError("the editor refused the lattice node nearest the source "
