@@ -16,9 +16,10 @@ Printed per task:
   object on every task; the paper reports 12 s for pull and scoop and 120 s for reach);
 * the mean absolute error of each inferred causal feature, for each.
 
-The causal features and working ranges come from ``--model`` files when given; otherwise the
-defaults below (the features the issue expects discovery to find; ranges are placeholders,
-which do not change the timing).
+The causal features and working ranges come from causal model files: by default the trained
+models of the library rows that ``docs/results_current/results.json`` reports
+(``race_pull``, ``race_scoop`` and ``full_benchmark`` under ``docs/results_current/``), or the
+``--model`` files given.
 
 ``--fit-config pipeline`` (the default) fits with the settings ``select`` and ``bench`` use
 (:func:`~toolanalogy_reasoner.pipeline.select.default_fit_config`: the non-causal geometric
@@ -45,11 +46,12 @@ import time
 import numpy as np
 
 SOURCES = {"pull": "hockey_stick", "scoop": "wooden_spoon", "reach": "step_box"}
-DEFAULT_CAUSAL = {
-    "pull": ("shaft_length", "blade_shaft_angle"),
-    "scoop": ("handle_length", "head_bowl_curvature", "head_width"),
-    "reach": ("overall_height", "footprint_width"),
-}
+#: The default ``--model`` of each task: the trained model of the library row that
+#: docs/results_current/results.json reports for it (docs/results.md, "merged results").
+DEFAULT_MODELS = {task: os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "docs",
+                                     "results_current", run, "models", f"{task}.json")
+                  for task, run in (("pull", "race_pull"), ("scoop", "race_scoop"),
+                                    ("reach", "full_benchmark"))}
 CAMERA = np.array([1.2, -0.8, 1.0])  # [m] above and beside the table
 
 
@@ -61,24 +63,16 @@ def _fit_config(task: str, which: str):
     return default_fit_config(task) if which == "pipeline" else FitConfig()
 
 
-def _classifier(task: str, model_path: str | None, config):
+def _classifier(task: str, model_path: str, config):
     from toolanalogy_envs import make_tool
     from toolanalogy_reasoner.classify.chamfer import ChamferClassifier
     from toolanalogy_reasoner.discovery import read_model
-    from toolanalogy_reasoner.editing import features_for
 
     tool = make_tool(SOURCES[task])
-    features = features_for(tool)
-    if model_path:
-        model = read_model(model_path, task=task)
-        # The model's own feature records (a suggester's feature need not be in the table).
-        clf = ChamferClassifier.from_model(model, tool, config=config)
-        return tool, clf.features, clf
-    ranges = {}
-    for name in DEFAULT_CAUSAL[task]:
-        f = features[name]
-        ranges[name] = (f.value(-0.5), f.value(0.5))  # placeholder working range
-    return tool, features, ChamferClassifier(tool, features, ranges, config=config)
+    model = read_model(model_path, task=task)
+    # The model's own feature records (a suggester's feature need not be in the table).
+    clf = ChamferClassifier.from_model(model, tool, config=config)
+    return tool, clf.features, clf
 
 
 def _objects(tool, features, names, n: int, rng: np.random.Generator):
@@ -122,7 +116,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="held-out objects per task (default: %(default)s)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the objects' sliders")
     parser.add_argument("--model", action="append", default=[], metavar="TASK=PATH",
-                        help="a causal model file for a task (repeatable)")
+                        help="a causal model file for a task (repeatable; default: the model of "
+                             "the task's library row in docs/results_current/results.json)")
     parser.add_argument("--fit-config", choices=("pipeline", "paper"), default="pipeline",
                         help="the fit's settings: those of select and bench (nuisance sliders, "
                              "raced multi-start), or the paper's (causal sliders only) "
@@ -131,18 +126,27 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     os.environ.setdefault("MENAGERIE_ROOT", os.path.join(os.path.dirname(__file__), "..", "..",
                                                          "shared", "menagerie"))
+    bad = [item for item in args.model if "=" not in item]
+    if bad:
+        parser.error(f"--model takes TASK=PATH, got {bad[0]!r}")
     models = dict(item.split("=", 1) for item in args.model)
     tasks = [t.strip() for t in args.tasks.split(",") if t.strip()]
     unknown = [t for t in tasks if t not in SOURCES]
     if unknown:
         parser.error(f"unknown task(s) {unknown}; choose from {', '.join(SOURCES)}")
+    for task in tasks:
+        models.setdefault(task, DEFAULT_MODELS[task])
+        if not os.path.isfile(models[task]):
+            parser.error(f"no causal model file {models[task]} for {task}: train one "
+                         f"(toolanalogy train --task {task} --out model_{task}.json) and pass "
+                         f"--model {task}=model_{task}.json")
     rng = np.random.default_rng(args.seed)
     report = {"load_average": list(os.getloadavg()), "cpus": os.cpu_count(),
               "fit_config": args.fit_config, "tasks": {}}
     print(f"load average {report['load_average'][0]:.1f} on {report['cpus']} CPUs "
           "(wall times on a shared machine are inflated; CPU times less so)")
     for task in tasks:
-        tool, features, clf = _classifier(task, models.get(task),
+        tool, features, clf = _classifier(task, models[task],
                                           _fit_config(task, args.fit_config))
         prepare = clf.prepare()
         start = time.perf_counter()
