@@ -121,3 +121,29 @@ def test_the_model_file_section_round_trips_and_names_the_default(synthetic):
     assert isinstance(model_rule(new), SuccessModelRule)
     with pytest.raises(ClassificationError, match="schema"):
         SuccessModel.from_json({**model.to_json(), "schema": 99})
+
+
+def test_a_random_forest_learns_the_boundary_and_survives_its_model_file(synthetic):
+    """The alternative learner (``kind="random-forest"``): its verdicts agree with the truth
+    away from the boundary, the model file rebuilds the same predictions, and cross-validation
+    scores it beside the default."""
+    model, rng = synthetic
+    forest = SuccessModel(INPUTS, model.x, model.y, kind="random-forest")
+    u = rng.uniform(-1, 1, (2000, 2))
+    truth = _truth(u)
+    clear = np.abs(truth - 0.5) > 0.3
+    p = forest.predict(_values(u))
+    assert np.mean((p[clear] >= 0.5) == (truth[clear] >= 0.5)) > 0.95
+    again = SuccessModel.from_json(forest.to_json())
+    assert again.kind == "random-forest"
+    np.testing.assert_array_equal(again.predict(_values(u)), p)
+    cv = cross_validate(forest)
+    assert cv["learners"]["random-forest"]["all"]["n"] == len(model.y)
+
+
+def test_an_unknown_learner_is_refused_before_anything_is_simulated():
+    from toolanalogy_reasoner.errors import PipelineError
+    from toolanalogy_reasoner.pipeline import train
+
+    with pytest.raises(PipelineError, match="learner 'svm'.*random-forest"):
+        train("pull", learner="svm", rollout_fn=lambda *a, **k: 1 / 0)

@@ -150,7 +150,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
                        store=args.store, executor=executor, n_values=args.values,
                        refine_steps=args.refine, joint_cap=args.joint_cap, seed=args.seed,
                        procedure=args.procedure, active_budget=args.active_budget,
-                       space_budget=args.space_budget,
+                       space_budget=args.space_budget, learner=args.learner,
                        progress=not args.no_progress,
                        log=None if args.json else (lambda line: print(line, flush=True)))
     if args.json:
@@ -394,6 +394,11 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--space-budget", type=int, default=256, metavar="N",
                    help="rollouts of a space-filling (Sobol) design of joint edits over every "
                    "edited feature, before active sampling (default 256; 0: none)")
+    p.add_argument("--learner", default="logistic-spline",
+                   choices=("logistic-spline", "random-forest", "boosted-trees"),
+                   help="the success model's learner (default logistic-spline; random-forest "
+                   "was better on development draws but the benchmark has not been run with "
+                   "it: docs/discovery.md)")
     p.add_argument("--seed", type=int, default=0,
                    help="seed of the permutation test and the joint-grid sample (default 0)")
     p.add_argument("--out", required=True, metavar="MODEL_JSON", help="model file to write")

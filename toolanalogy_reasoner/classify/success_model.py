@@ -22,7 +22,18 @@ Why a logistic regression on spline features with pairwise products (scikit-lear
 
 The L2 penalty is chosen from a small grid by grouped cross-validation (log loss, rollouts of
 one tool in one fold). :func:`cross_validate` compares it, on training rollouts only, with
-gradient-boosted trees calibrated by ``CalibratedClassifierCV`` and with the working-range box.
+gradient-boosted trees calibrated by ``CalibratedClassifierCV``, a random forest and the
+working-range box.
+
+``kind="random-forest"`` (``toolanalogy train --learner random-forest``) is the alternative
+with the best showing on development draws (300 generated objects per task, seed 7001, exact
+feature values, the default rollouts): verdicts right on pull 89.3 against 87.0 %, scoop 84.0
+against 80.7 % (paired differences +2.3 ± 1.4 and +3.3 ± 1.9 points), reach the same on 40
+objects. With 1024 design points on scoop it falls behind (83.0 against 85.0 %), and its
+probabilities are coarser (mean leaf rates), which the ranking of candidates by probability
+feels. Cross-validated on the training rows' joint edits, which crowd the boundary, the
+spline logistic is ahead (pull log loss 0.408 against 0.421). It is not the default because
+the benchmark has not been run with it.
 
 Inputs are mapped to slider coordinates ``u`` with each feature's edit scale (``lo -> -1``,
 source ``-> 0``, ``hi -> +1``, piecewise linearly), the scale the edits were drawn on.
@@ -78,7 +89,7 @@ RULES = ("working-range", "success-model")  # the decision rules a model file ca
 
 SCHEMA = 1  # version of the "success_model" section of model.json
 PENALTY_GRID = (0.001, 0.003, 0.01, 0.03, 0.1, 0.3)  # inverse L2 penalties tried
-KINDS = ("logistic-spline", "boosted-trees")  # the learners a success model can be
+KINDS = ("logistic-spline", "boosted-trees", "random-forest")  # the learners it can be
 #: Roles of the training rollouts that vary several features at once (the joint grid, the
 #: space-filling design, the active samples): out of sample for the one-at-a-time ranges.
 JOINT_ROLES = ("joint", "space", "active")
@@ -122,8 +133,14 @@ class ModelInput:
 
 def _learner(kind: str, c: float, seed: int = 0) -> Any:
     """An unfitted learner of :data:`KINDS`: the logistic regression on spline features with
-    pairwise products (inverse L2 penalty ``c``), or gradient-boosted trees calibrated by a
-    sigmoid on 3-fold cross-validation."""
+    pairwise products (inverse L2 penalty ``c``), gradient-boosted trees calibrated by a
+    sigmoid on 3-fold cross-validation, or a random forest (300 trees, at least 3 rollouts
+    per leaf; its probabilities are the trees' mean leaf rates, not calibrated)."""
+    if kind == "random-forest":
+        from sklearn.ensemble import RandomForestClassifier
+
+        return RandomForestClassifier(n_estimators=300, min_samples_leaf=3, n_jobs=1,
+                                      random_state=seed)
     if kind == "boosted-trees":
         from sklearn.calibration import CalibratedClassifierCV
         from sklearn.ensemble import HistGradientBoostingClassifier
@@ -453,11 +470,11 @@ def cross_validate(model: SuccessModel, *, folds: int = 5,
     Rollouts of one tool stay in one fold. Learners: ``"logistic-spline"`` (this module's
     model, with the penalty chosen on all rows, so slightly optimistic), ``"boosted-trees"``
     (``HistGradientBoostingClassifier`` calibrated by ``CalibratedClassifierCV``, sigmoid,
-    3-fold) and, with ``box`` (``{feature: (lo, hi)}``: the working ranges), the working-range
-    rule as a 0/1 prediction (its ranges come from the one-at-a-time edits alone, so the joint
-    rows, :data:`JOINT_ROLES`, are out of sample for it). Scores over all rows
-    and over the joint rows: log loss, Brier score, accuracy per rollout (verdict ``p >=
-    0.5``) and the expected calibration error over 10 bins.
+    3-fold), ``"random-forest"`` and, with ``box`` (``{feature: (lo, hi)}``: the working
+    ranges), the working-range rule as a 0/1 prediction (its ranges come from the one-at-a-time
+    edits alone, so the joint rows, :data:`JOINT_ROLES`, are out of sample for it). Scores over
+    all rows and over the joint rows: log loss, Brier score, accuracy per rollout (verdict
+    ``p >= 0.5``) and the expected calibration error over 10 bins.
 
     Returns:
         ``{"folds", "n", "n_joint", "learners": {name: {"all": scores, "joint": scores}}}``.

@@ -238,7 +238,8 @@ def sample_actively(found: Discovery, inputs: Sequence[ModelInput], budget: int,
 
 
 def fit_success_model(found: Discovery, inputs: Sequence[ModelInput],
-                      extra: Sequence[Counterfactual], *, seed: int = 0
+                      extra: Sequence[Counterfactual], *, seed: int = 0,
+                      kind: str = "logistic-spline"
                       ) -> tuple[SuccessModel, dict[str, Any]]:
     """The final success model and the evidence that names the default decision rule.
 
@@ -247,16 +248,18 @@ def fit_success_model(found: Discovery, inputs: Sequence[ModelInput],
     rollout on the joint rows (joint grid and active samples, which the working ranges never
     saw) is at least the working-range rule's on the same rows, and there are at least 20
     such rows; else the working-range rule. Nothing but training rollouts enters the choice.
+    ``kind`` is the learner (:data:`~toolanalogy_reasoner.classify.success_model.KINDS`); the
+    active sampler chose its rollouts with the default learner whatever it is.
 
     Returns:
         ``(model, {"default": rule name, "why": text, "cross_validation": ...})``.
     """
     x, y, roles = training_rows(found, inputs, extra)
-    model = SuccessModel(inputs, x, y, seed=seed, roles=roles)
+    model = SuccessModel(inputs, x, y, kind=kind, seed=seed, roles=roles)
     box = {n: (r.lo, r.hi) for n, r in found.ranges.items() if r is not None and
            n in model.names}
     cv = cross_validate(model, box=box, seed=seed)
-    learned = cv["learners"]["logistic-spline"]["joint"]
+    learned = cv["learners"][kind]["joint"]
     rule = cv["learners"]["working-range"]["joint"]
     ok = (cv["n_joint"] >= _MIN_JOINT and learned["accuracy"] is not None
           and learned["accuracy"] >= rule["accuracy"])

@@ -23,7 +23,7 @@ import numpy as np
 
 from toolanalogy_envs import make_tool
 from toolanalogy_envs.tool import Tool
-from toolanalogy_reasoner.classify.success_model import SuccessModel
+from toolanalogy_reasoner.classify.success_model import KINDS, SuccessModel
 from toolanalogy_reasoner.counterfactuals import (
     Counterfactual,
     CounterfactualSet,
@@ -131,6 +131,7 @@ def train(
     procedure: str = DEFAULT_PROCEDURE,
     active_budget: int = DEFAULT_ACTIVE_BUDGET,
     space_budget: int = DEFAULT_SPACE_BUDGET,
+    learner: str = "logistic-spline",
     batch: int = 3,
     resolution: float = DEFAULT_RESOLUTION,
     progress: bool = True,
@@ -194,6 +195,9 @@ def train(
             working-range rule stays the default).
         space_budget: Rollouts of the space-filling design (0: none), run before active
             sampling when the task has a causal feature.
+        learner: The success model's learner, one of
+            :data:`~toolanalogy_reasoner.classify.success_model.KINDS` (the module docstring
+            compares them); the active sampler uses the default learner whatever it is.
         batch: Sequential: seeds per batch.
         resolution: Sequential: widest interval [slider] left between a working and a
             failing edit at a range end.
@@ -216,6 +220,9 @@ def train(
     if procedure not in PROCEDURES:
         raise PipelineError(f"unknown discovery procedure {procedure!r}; use one of "
                             f"{', '.join(PROCEDURES)}")
+    if learner not in KINDS:
+        raise PipelineError(f"unknown success-model learner {learner!r}; use one of "
+                            f"{', '.join(KINDS)}")
     sequential = procedure == "sequential"
     if joint_cap is None:
         joint_cap = 0 if sequential else DEFAULT_JOINT_CAP
@@ -251,7 +258,7 @@ def train(
             refined = _refine(found, refine_steps, timings, say)
         joint = _joint(found, joint_cap, timings, say)
         learned = _learn(found, joint, active_budget, seed, timings, say,
-                         space_budget=space_budget)
+                         space_budget=space_budget, learner=learner)
     timings["discovery"] = found.seconds
     return _finish(spec.name, source, suggestion, cfs, found, refined, joint, timings, out,
                    started, say, searched, learned)
@@ -351,7 +358,8 @@ def _joint(found: Discovery, cap: int, timings: dict[str, float], say: Say) -> J
 
 
 def _learn(found: Discovery, joint: JointRun, budget: int, seed: int,
-           timings: dict[str, float], say: Say, *, space_budget: int = 0) -> Learned | None:
+           timings: dict[str, float], say: Say, *, space_budget: int = 0,
+           learner: str = "logistic-spline") -> Learned | None:
     """Stage 7: the space-filling design, active sampling near the boundary, then the success
     model and the evidence that names the default decision rule (None without a causal
     feature)."""
@@ -368,7 +376,7 @@ def _learn(found: Discovery, joint: JointRun, budget: int, seed: int,
     timings["active"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     extra = [*known, *(active.counterfactuals if active else ())]
-    model, decision = fit_success_model(found, inputs, extra, seed=seed)
+    model, decision = fit_success_model(found, inputs, extra, seed=seed, kind=learner)
     timings["success_model"] = time.perf_counter() - t0
     say(f"success model on {len(model.y)} rollouts; default rule {decision['default']} "
         f"({decision['why']})")
