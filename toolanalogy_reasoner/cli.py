@@ -397,8 +397,8 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--learner", default="logistic-spline",
                    choices=("logistic-spline", "random-forest", "boosted-trees"),
                    help="the success model's learner (default logistic-spline; random-forest "
-                   "was better on development draws but the benchmark has not been run with "
-                   "it: docs/discovery.md)")
+                   "was better on development draws with exact feature values, not from "
+                   "pixels: docs/discovery.md)")
     p.add_argument("--seed", type=int, default=0,
                    help="seed of the permutation test and the joint-grid sample (default 0)")
     p.add_argument("--out", required=True, metavar="MODEL_JSON", help="model file to write")

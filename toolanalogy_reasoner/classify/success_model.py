@@ -32,8 +32,9 @@ against 80.7 % (paired differences +2.3 ± 1.4 and +3.3 ± 1.9 points), reach th
 objects. With 1024 design points on scoop it falls behind (83.0 against 85.0 %), and its
 probabilities are coarser (mean leaf rates), which the ranking of candidates by probability
 feels. Cross-validated on the training rows' joint edits, which crowd the boundary, the
-spline logistic is ahead (pull log loss 0.408 against 0.421). It is not the default because
-the benchmark has not been run with it.
+spline logistic is ahead (pull log loss 0.408 against 0.421), and from pixels (fitted values
+of 40 pull and 60 scoop draws) the forest is not better: pull 82.5 against 90.0 %, scoop
+76.7 against 75.0 %. So the spline logistic stays the default.
 
 Inputs are mapped to slider coordinates ``u`` with each feature's edit scale (``lo -> -1``,
 source ``-> 0``, ``hi -> +1``, piecewise linearly), the scale the edits were drawn on.
