@@ -147,3 +147,14 @@ def test_an_unknown_learner_is_refused_before_anything_is_simulated():
 
     with pytest.raises(PipelineError, match="learner 'svm'.*random-forest"):
         train("pull", learner="svm", rollout_fn=lambda *a, **k: 1 / 0)
+
+
+def test_the_train_command_offers_every_learner():
+    from toolanalogy_reasoner.classify.success_model import KINDS
+    from toolanalogy_reasoner.cli import build_parser
+
+    args = build_parser().parse_args(["train", "--task", "pull", "--out", "m.json"])
+    assert args.learner == KINDS[0]
+    for kind in KINDS:
+        assert build_parser().parse_args(["train", "--task", "pull", "--out", "m.json",
+                                          "--learner", kind]).learner == kind
