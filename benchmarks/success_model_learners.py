@@ -31,38 +31,15 @@ import time
 import numpy as np
 
 
-def _train(task: str, store: str, executor):
-    from toolanalogy_reasoner import pipeline
-    from toolanalogy_reasoner.benchmark.config import BenchConfig
-
-    cfg = BenchConfig(store=store)
-    return pipeline.train(task, suggester=cfg.suggester, seeds=cfg.train_seeds, store=store,
-                          executor=executor, n_values=cfg.n_values,
-                          refine_steps=cfg.refine_steps, joint_cap=cfg.joint_cap,
-                          procedure=cfg.procedure, active_budget=cfg.active_budget,
-                          space_budget=cfg.space_budget, progress=False, log=None)
-
-
-def _labels(task: str, tools, seeds: int, store: str, executor) -> np.ndarray:
-    """Success rates (n,) of the tools over ``seeds`` seeds, through the store."""
-    from toolanalogy_reasoner.sweeps import grid, run_sweep, task_code_version
-    from toolanalogy_reasoner.tasks import lookup_task
-
-    result = run_sweep(grid([lookup_task(task).env_id], tools, seeds=list(range(seeds))),
-                       store, executor, code_version=task_code_version(task), progress=True)
-    ok: dict[str, list[bool]] = {}
-    for row in result.rows:
-        ok.setdefault(row.tool_hash, []).append(bool(row.success))
-    return np.array([np.mean(ok[t.content_hash]) for t in tools])
-
-
 def run_task(task: str, args, executor) -> dict:
-    from toolanalogy_reasoner.benchmark.ablation import generated_objects
+    from toolanalogy_reasoner import pipeline
+    from toolanalogy_reasoner.benchmark.ablation import generated_objects, simulated_outcomes
     from toolanalogy_reasoner.benchmark.config import BenchConfig
     from toolanalogy_reasoner.classify.success_model import KINDS, SuccessModel
 
     t0 = time.perf_counter()
-    trained = _train(task, args.store, executor)
+    trained = pipeline.train(task, store=args.store, executor=executor, progress=False,
+                             log=None, **BenchConfig(store=args.store).train_settings())
     model = trained.model
     base = SuccessModel.from_json(model.meta["success_model"])
     table = {e.name: e.feature for e in trained.counterfactuals.features}
@@ -70,7 +47,9 @@ def run_task(task: str, args, executor) -> dict:
     cfg = BenchConfig(store=args.store, ablation_seed=args.seed)
     tools, _sliders, _refused, _cached = generated_objects(
         task, model, table, names, trained.counterfactuals.source_tool, args.draws, cfg)
-    rate = _labels(task, tools, args.label_seeds, args.store, executor)
+    outcomes, _ = simulated_outcomes(task, tools, list(range(args.label_seeds)), args.store,
+                                     executor, progress=True)
+    rate = outcomes.mean(axis=1)
     physical = {f.name for f in model.features if f.kind == "physical"}
     x = np.array([[t.mass if n in physical else table[n].measure(t) for n in base.names]
                   for t in tools])

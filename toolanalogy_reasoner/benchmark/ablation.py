@@ -47,7 +47,8 @@ from toolanalogy_reasoner.sweeps import Executor, SweepResult, grid, run_sweep, 
 from toolanalogy_reasoner.tasks import lookup_task
 
 __all__ = ["ablation_accuracy", "ablation_summary", "by_influence", "generated_objects",
-           "learning_curve", "results_entry", "rule_accuracy", "run_ablation"]
+           "learning_curve", "results_entry", "rule_accuracy", "run_ablation",
+           "simulated_outcomes"]
 
 
 def _slider_bounds(rec: FeatureRecord) -> tuple[float, float]:
@@ -391,7 +392,7 @@ def run_ablation(task: str, trained: TrainResult, config: BenchConfig, out: path
         f"refused{', replayed from the cache' if from_cache else ''}), simulating "
         f"{len(seeds)} seeds each; Ours observes the first {n_observed}")
     t0 = time.perf_counter()
-    outcomes, result = _simulate(task, tools, seeds, store, executor, progress)
+    outcomes, result = simulated_outcomes(task, tools, seeds, store, executor, progress)
     seconds["simulate"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     checked = [f.name for f in by_influence(model) if f.name in table]
@@ -414,8 +415,8 @@ def run_ablation(task: str, trained: TrainResult, config: BenchConfig, out: path
             "rollouts_from_store": result.n_skipped, "objects": objects}
 
 
-def _simulate(task: str, tools: Sequence[Tool], seeds: Sequence[int], store: str,
-              executor: Executor, progress: bool) -> tuple[np.ndarray, SweepResult]:
+def simulated_outcomes(task: str, tools: Sequence[Tool], seeds: Sequence[int], store: str,
+                       executor: Executor, progress: bool) -> tuple[np.ndarray, SweepResult]:
     """Outcomes (objects, seeds) of 0/1 of the generated objects, through the sweep store."""
     result = run_sweep(grid([lookup_task(task).env_id], tools, seeds=seeds), store, executor,
                        code_version=task_code_version(task), progress=progress)

@@ -176,6 +176,15 @@ class BenchConfig:
         """Generated objects for ``task``'s ablation (``generated_by_task``, else ``generated``)."""
         return int(self.generated_by_task.get(task, self.generated))
 
+    def train_settings(self) -> dict[str, Any]:
+        """The keyword arguments of :func:`~toolanalogy_reasoner.pipeline.train` these
+        settings fix (suggester, seeds, edit values, refinement, joint grid, procedure and the
+        success model's budgets)."""
+        return {"suggester": self.suggester, "seeds": self.train_seeds,
+                "n_values": self.n_values, "refine_steps": self.refine_steps,
+                "joint_cap": self.joint_cap, "procedure": self.procedure,
+                "active_budget": self.active_budget, "space_budget": self.space_budget}
+
     def to_json(self) -> dict[str, Any]:
         """The settings as a JSON-ready dict."""
         return {k: list(v) if isinstance(v, tuple) else dict(v) if isinstance(v, Mapping)

@@ -156,13 +156,10 @@ def _train(task: str, config: BenchConfig, out: pathlib.Path, store: str, execut
     say(f"[{task}] training Ours on {lookup_task(task).source_tool} ({config.train_seeds} "
         "seeds)")
     t0 = time.perf_counter()
-    trained = pipeline.train(task, suggester=config.suggester, seeds=config.train_seeds,
-                             out=out / "models" / f"{task}.json", store=config.store,
-                             executor=executor, n_values=config.n_values,
-                             refine_steps=config.refine_steps, joint_cap=config.joint_cap,
-                             procedure=config.procedure, active_budget=config.active_budget,
-                             space_budget=config.space_budget, progress=progress,
-                             log=lambda line: say(f"  train {task}: {line}"))
+    trained = pipeline.train(task, out=out / "models" / f"{task}.json", store=config.store,
+                             executor=executor, progress=progress,
+                             log=lambda line: say(f"  train {task}: {line}"),
+                             **config.train_settings())
     stage["train"] = time.perf_counter() - t0
     info["model"] = {"path": f"models/{task}.json",
                      "causal": [f.name for f in trained.model.causal_features],
