@@ -40,11 +40,13 @@ from toolanalogy_reasoner.errors import (
 )
 from toolanalogy_reasoner.sweeps import (
     Job,
+    JobSpec,
     LocalProcessExecutor,
     RayExecutor,
     ResultRow,
     ResultStore,
     SerialExecutor,
+    WorkerContext,
     default_code_version,
     executor_for,
     grid,
@@ -339,6 +341,36 @@ def test_process_pool_gives_the_serial_table_and_a_rerun_runs_nothing(
     assert sum(exec_log(exec_log_path).values()) == 32
 
 
+@pytest.mark.skipif(sys.platform == "win32", reason="reads /proc")
+def test_one_pool_serves_every_sweep_until_close_and_each_sweep_gets_its_own_context():
+    """A training run makes about twenty sweeps: the workers are kept between them, each
+    sweep's jobs run with that sweep's tools and rollout function, and close() stops them."""
+    pool = LocalProcessExecutor(n_workers=2)
+
+    def run(fn, tools, masses):
+        context = WorkerContext(fn, {t.content_hash: t for t in tools})
+        specs = [JobSpec(f"{t.name}-{m}", "box-push", t.content_hash, m, 0)
+                 for t in tools for m in masses]
+        got = {o.key: o for o in pool.run(context, specs)}
+        expected = {f"{t.name}-{m}": fn("box-push", t, seed=0, mass=m) for t in tools
+                    for m in masses}
+        assert {k: (o.error, o.success, o.metrics) for k, o in got.items()} == \
+            {k: (None, e["success"], e["metrics"]) for k, e in expected.items()}
+        return {int(o.worker.rsplit(":", 1)[1]) for o in got.values()}
+
+    first = run(box_rollout, [box_tool("a"), box_tool("b", size=(0.2, 0.1, 0.05))], [None])
+    # Another rollout function and other tools: the same workers load the new context.
+    second = run(mass_edit_rollout, [box_tool("c", mass=0.9)], [None, 1.4, 2.0])
+    workers = first | second
+    assert len(workers) <= 2, "a sweep started new worker processes"
+    assert workers <= _children(os.getpid())
+    pool.close()
+    assert _wait_gone(workers), "close() left the workers running"
+    # A sweep after close() starts a new pool.
+    assert run(box_rollout, [box_tool("d")], [None]).isdisjoint(workers)
+    pool.close()
+
+
 def test_summary_counts_successes_per_tool_and_mass(reference_rows):
     summary = summarize(reference_rows)
     assert len(summary) == 2 * 2 * 2  # task x tool x mass
@@ -405,13 +437,13 @@ class _SubmitAfterCrashExecutor(LocalProcessExecutor):
     This forces the race seen in CI: a worker dies between one wait and the next submit.
     """
 
-    def _new_pool(self, payload, n_jobs):
-        pool = super()._new_pool(payload, n_jobs)
+    def _new_pool(self):
+        pool = super()._new_pool()
         real_submit, crashes = pool.submit, []
 
-        def submit(fn, spec):
+        def submit(fn, ticket, spec):
             cf.wait(crashes)
-            future = real_submit(fn, spec)
+            future = real_submit(fn, ticket, spec)
             if spec.task == "crash":
                 crashes.append(future)
             return future

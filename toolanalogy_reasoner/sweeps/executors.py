@@ -6,7 +6,8 @@ batch of :class:`JobSpec`, and yields one :class:`JobOutcome` per job as jobs co
 order. Executors never touch the result store: the runner stores what they yield.
 
 - :class:`SerialExecutor` runs jobs in the calling process (tests, ``pdb``).
-- :class:`LocalProcessExecutor` runs them in a local pool of worker processes (the default).
+- :class:`LocalProcessExecutor` runs them in a local pool of worker processes (the default),
+  kept between sweeps until :meth:`Executor.close`.
 - :class:`RayExecutor` runs them on Ray actors, on one machine or a cluster; it needs the
   ``distributed`` extra (``pip install toolanalogy[distributed]``).
 
@@ -25,12 +26,16 @@ import copyreg
 import io
 import multiprocessing
 import os
+import pathlib
 import pickle
+import shutil
 import socket
 import sys
+import tempfile
 import threading
 import time
 import traceback
+import weakref
 from collections import Counter, deque
 from collections.abc import Callable, Generator, Mapping, Sequence
 from concurrent.futures.process import BrokenProcessPool
@@ -237,7 +242,8 @@ def _load_context(payload: bytes) -> tuple[WorkerContext | None, str | None]:
 class Executor(abc.ABC):
     """Runs batches of rollout jobs and yields their outcomes as they complete.
 
-    Executors are context managers; :meth:`close` frees what they hold (a Ray connection).
+    Executors are context managers; :meth:`close` frees what they hold (a process pool, a Ray
+    connection).
     """
 
     n_workers: int
@@ -288,6 +294,7 @@ class SerialExecutor(Executor):
 # -- local process pool ------------------------------------------------------------------------
 _WORKER_CONTEXT: WorkerContext | None = None
 _WORKER_LOAD_ERROR: str | None = None
+_WORKER_TICKET: str | None = None  # the file the worker's context came from
 _WORKER_PARENT = -1  # pid of the worker's parent at start-up
 
 
@@ -300,28 +307,52 @@ def _watch_parent() -> None:
             os._exit(1)
 
 
-def _init_pool_worker(payload: bytes) -> None:
-    global _WORKER_CONTEXT, _WORKER_LOAD_ERROR, _WORKER_PARENT
+def _init_pool_worker() -> None:
+    global _WORKER_PARENT
     _WORKER_PARENT = os.getppid()
     threading.Thread(target=_watch_parent, daemon=True).start()
-    _WORKER_CONTEXT, _WORKER_LOAD_ERROR = _load_context(payload)
 
 
-def _run_in_pool_worker(spec: JobSpec) -> JobOutcome:
+def _run_in_pool_worker(ticket: str, spec: JobSpec) -> JobOutcome:
+    """Run ``spec`` with the context pickled in the file ``ticket``, read once per sweep."""
+    global _WORKER_CONTEXT, _WORKER_LOAD_ERROR, _WORKER_TICKET
     if os.getppid() != _WORKER_PARENT:  # the sweep died; its result could not be stored
         os._exit(1)
+    if ticket != _WORKER_TICKET:
+        _WORKER_CONTEXT = None  # free the last sweep's tools before loading this one's
+        try:
+            payload = pathlib.Path(ticket).read_bytes()
+        except OSError as exc:
+            _WORKER_LOAD_ERROR = f"the worker could not read the sweep's context {ticket}: {exc}"
+        else:
+            _WORKER_CONTEXT, _WORKER_LOAD_ERROR = _load_context(payload)
+        _WORKER_TICKET = ticket
     if _WORKER_CONTEXT is None:
         return _failed(spec, _WORKER_LOAD_ERROR or "worker not initialised")
     return execute_job(_WORKER_CONTEXT, spec)
+
+
+def _release_pool(state: dict[str, Any]) -> None:
+    """Shut a pool down without waiting for it and remove its context folder."""
+    pool = state.pop("pool", None)
+    if pool is not None:
+        pool.shutdown(wait=False, cancel_futures=True)
+    folder = state.pop("folder", None)
+    if folder is not None:
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 class LocalProcessExecutor(Executor):
     """Runs jobs in a pool of local worker processes.
 
     Workers start with ``spawn`` (or ``forkserver``), never ``fork``: forking a process that
-    holds MuJoCo, OpenGL or torch threads is unsafe. Each worker receives the rollout function
-    and all tools once, then only small job specs. Workers exit by themselves when the sweep
-    process dies.
+    holds MuJoCo, OpenGL or torch threads is unsafe. The pool is started by the first sweep
+    and kept for the next ones until :meth:`close` (or until the executor is garbage
+    collected): starting a spawned worker and warming it up (imports, the robot model) costs
+    1-2 s, and a training run makes about twenty sweeps. Each sweep's context (the rollout
+    function and its tools) is pickled once into a file in a private temporary folder; each
+    worker reads it before its first job of that sweep, then receives only small job specs.
+    Workers exit by themselves when the sweep process dies.
 
     Args:
         n_workers: Worker processes; default ``os.cpu_count()``.
@@ -358,41 +389,75 @@ class LocalProcessExecutor(Executor):
         self.start_method = start_method
         self.max_tasks_per_child = max_tasks_per_child
         self.max_pool_restarts = max_pool_restarts
+        self._state: dict[str, Any] = {}  # "pool" and "folder", while they exist
+        self._sweeps = 0
+        self._finalizer = weakref.finalize(self, _release_pool, self._state)
 
     def __repr__(self) -> str:
         return (
             f"LocalProcessExecutor(n_workers={self.n_workers}, start_method={self.start_method!r})"
         )
 
-    def _new_pool(self, payload: bytes, n_jobs: int) -> cf.ProcessPoolExecutor:
+    def _new_pool(self) -> cf.ProcessPoolExecutor:
+        """A pool of up to ``n_workers`` processes (each started when a job needs it)."""
         extra: dict[str, Any] = {}
         if self.max_tasks_per_child is not None:  # the argument exists from Python 3.11 on
             extra["max_tasks_per_child"] = self.max_tasks_per_child
         return cf.ProcessPoolExecutor(
-            min(self.n_workers, n_jobs),
+            self.n_workers,
             multiprocessing.get_context(self.start_method),
             initializer=_init_pool_worker,
-            initargs=(payload,),
             **extra,
         )
+
+    def _pool(self) -> cf.ProcessPoolExecutor:
+        if "pool" not in self._state:
+            self._state["pool"] = self._new_pool()
+        return self._state["pool"]
+
+    def _drop_pool(self, *, wait: bool) -> None:
+        pool = self._state.pop("pool", None)
+        if pool is not None:
+            pool.shutdown(wait=wait, cancel_futures=True)
+
+    def _context_file(self, payload: bytes) -> str:
+        """Write a sweep's pickled context where the workers read it; returns its path."""
+        if "folder" not in self._state:
+            self._state["folder"] = tempfile.mkdtemp(prefix="toolanalogy-sweep-")
+        self._sweeps += 1
+        path = pathlib.Path(self._state["folder"]) / f"context-{self._sweeps}.pickle"
+        path.write_bytes(payload)
+        return str(path)
+
+    def close(self) -> None:
+        """Stop the worker processes (after their current jobs) and remove the context files.
+        A later sweep starts a new pool."""
+        self._drop_pool(wait=True)
+        _release_pool(self._state)
 
     def run(
         self, context: WorkerContext, specs: Sequence[JobSpec]
     ) -> Generator[JobOutcome, None, None]:
-        payload = _pickle_context(context)
+        ticket = self._context_file(_pickle_context(context))
+        try:
+            yield from self._run(ticket, specs)
+        finally:
+            pathlib.Path(ticket).unlink(missing_ok=True)
+
+    def _run(self, ticket: str, specs: Sequence[JobSpec]) -> Generator[JobOutcome, None, None]:
         pending = deque(specs)
         suspects: deque[JobSpec] = deque()  # jobs in flight when a worker died
         restarts = 0
         window = 2 * self.n_workers  # jobs queued ahead so workers never idle
         while pending or suspects:
-            pool = self._new_pool(payload, len(pending) + len(suspects))
+            pool = self._pool()
             broken = finished = False
             try:
                 # After a crash, rerun the suspects one at a time: a crash now names its job.
                 while suspects and not broken:
                     spec = suspects.popleft()
                     try:
-                        yield pool.submit(_run_in_pool_worker, spec).result()
+                        yield pool.submit(_run_in_pool_worker, ticket, spec).result()
                     except BrokenProcessPool:
                         broken = True
                         yield _failed(
@@ -404,7 +469,7 @@ class LocalProcessExecutor(Executor):
                 while not broken and (pending or in_flight):
                     while pending and len(in_flight) < window:
                         try:
-                            future = pool.submit(_run_in_pool_worker, pending[0])
+                            future = pool.submit(_run_in_pool_worker, ticket, pending[0])
                         except BrokenProcessPool:  # a worker died since the last wait
                             broken = True
                             break
@@ -435,7 +500,8 @@ class LocalProcessExecutor(Executor):
                     # rather than wait for them; their results could not be stored anyway.
                     for proc in list((getattr(pool, "_processes", None) or {}).values()):
                         proc.terminate()
-                pool.shutdown(wait=finished, cancel_futures=True)
+                if broken or not finished:
+                    self._drop_pool(wait=finished)
             if broken:
                 restarts += 1
                 if restarts > self.max_pool_restarts:
