@@ -48,6 +48,7 @@ from toolanalogy_reasoner.editing import features_for
 from toolanalogy_reasoner.errors import ReasonerError
 from toolanalogy_reasoner.geometry import EmptyCloudError
 from toolanalogy_reasoner.perception import IDEAL, SimulatedScene
+from toolanalogy_reasoner.pipeline.active import default_space_budget
 from toolanalogy_reasoner.suggest import EditRequest, OfflineSuggester, Suggestion
 
 STORE = pathlib.Path(os.environ.get("TOOLANALOGY_TEST_STORE", "~/.cache/toolanalogy/"
@@ -160,6 +161,8 @@ def test_train_writes_the_model_and_plot_and_a_rerun_simulates_nothing(tmp_path,
     assert counts["n_tools"] == 1 + n_sweep + counts["n_refine_tools"] + counts["n_joint_tools"]
     assert counts["n_joint_tools"] <= 12
     assert {"suggest", "counterfactuals", "sweep", "discovery", "total"} <= set(data["timings"])
+    # No space_budget given: the task's own design size.
+    assert data["space_design"]["rollouts"] == default_space_budget("pull") == 128
     joint = data["joint_grid"]
     assert joint["rule"]["n_settings"] == counts["n_joint_tools"]
     assert set(joint["conditional"]) <= {f["name"] for f in data["features"] if f["causal"]}
@@ -201,6 +204,14 @@ def test_the_space_filling_design_spans_every_edited_feature_once_per_rollout(tm
     assert [cf.tool.content_hash for cf in again.counterfactuals] == \
         [cf.tool.content_hash for cf in run.counterfactuals]
     assert again_runner.n_run == 0 and again_runner.n_skipped == 32
+    # A smaller budget is the same design's first points, so its rollouts are in the store.
+    runner_16 = Runner("ToolPull-v0", range(4), store, SerialExecutor(), stub_rollout, None,
+                       False)
+    first_16 = sample_space(Discovery(runner_16, stick, cfs, alpha=0.05, threshold=0.5, seed=0),
+                            16, seed=0)
+    assert [cf.tool.content_hash for cf in first_16.counterfactuals] == \
+        [cf.tool.content_hash for cf in run.counterfactuals[:16]]
+    assert runner_16.n_run == 0
 
 
 @pytest.mark.distributed

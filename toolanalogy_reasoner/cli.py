@@ -391,9 +391,10 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--active-budget", type=int, default=200, metavar="N",
                    help="rollouts of joint edits near the success model's boundary (default "
                    "200; 0: none, and then the working-range rule stays the default)")
-    p.add_argument("--space-budget", type=int, default=256, metavar="N",
+    p.add_argument("--space-budget", type=int, default=None, metavar="N",
                    help="rollouts of a space-filling (Sobol) design of joint edits over every "
-                   "edited feature, before active sampling (default 256; 0: none)")
+                   "edited feature, before active sampling (default 128 for pull, 256 for "
+                   "scoop and reach; 0: none)")
     p.add_argument("--learner", default="logistic-spline",
                    choices=("logistic-spline", "random-forest", "boosted-trees"),
                    help="the success model's learner (default logistic-spline; random-forest "

@@ -62,7 +62,8 @@ class BenchConfig:
         active_budget: Active-sampling rollouts of the training (the success model's joint
             edits; default :func:`~toolanalogy_reasoner.pipeline.train`'s).
         space_budget: Rollouts of the training's space-filling design over the joint edit box
-            (default :func:`~toolanalogy_reasoner.pipeline.train`'s).
+            (default None: each task's own, as :func:`~toolanalogy_reasoner.pipeline.train`
+            picks it; 128 for pull, 256 otherwise).
         generated: Generated objects per task for the ablation (the paper: 1000; 0 skips it).
         generated_by_task: Per-task overrides of ``generated`` (``{"scoop": 200}``).
         generated_seeds: Rollouts per generated object (>= 2, for the seed disagreement; the
@@ -111,8 +112,7 @@ class BenchConfig:
     procedure: str = dataclasses.field(default_factory=lambda: str(_train_default("procedure")))
     active_budget: int = dataclasses.field(
         default_factory=lambda: int(_train_default("active_budget")))
-    space_budget: int = dataclasses.field(
-        default_factory=lambda: int(_train_default("space_budget")))
+    space_budget: int | None = None
     generated: int = 1000
     generated_by_task: Mapping[str, int] = dataclasses.field(default_factory=dict)
     generated_seeds: int = 2
@@ -146,6 +146,8 @@ class BenchConfig:
                           ("space_budget", 0), ("generated", 0),
                           ("generated_seeds", 2), ("generated_observed", 0)):
             value = getattr(self, name)
+            if name == "space_budget" and value is None:  # each task's default
+                continue
             if isinstance(value, bool) or not isinstance(value, int) or value < low:
                 raise BenchError(f"{name} must be an integer >= {low}, got {value!r}")
         per_task = {}

@@ -42,8 +42,8 @@ from toolanalogy_reasoner.errors import PipelineError, ReasonerError
 from toolanalogy_reasoner.ground_truth import DEFAULT_STORE
 from toolanalogy_reasoner.pipeline.active import (
     DEFAULT_ACTIVE_BUDGET,
-    DEFAULT_SPACE_BUDGET,
     ActiveRun,
+    default_space_budget,
     fit_success_model,
     model_inputs,
     sample_actively,
@@ -130,7 +130,7 @@ def train(
     threshold: float = 0.5,
     procedure: str = DEFAULT_PROCEDURE,
     active_budget: int = DEFAULT_ACTIVE_BUDGET,
-    space_budget: int = DEFAULT_SPACE_BUDGET,
+    space_budget: int | None = None,
     learner: str = "logistic-spline",
     batch: int = 3,
     resolution: float = DEFAULT_RESOLUTION,
@@ -194,7 +194,9 @@ def train(
         active_budget: Rollouts of active sampling for the success model (0: none; then the
             working-range rule stays the default).
         space_budget: Rollouts of the space-filling design (0: none), run before active
-            sampling when the task has a causal feature.
+            sampling when the task has a causal feature; None: the task's default
+            (:func:`~toolanalogy_reasoner.pipeline.active.default_space_budget`, 128 for pull,
+            256 for the other tasks).
         learner: The success model's learner, one of
             :data:`~toolanalogy_reasoner.classify.success_model.KINDS` (the module docstring
             compares them); the active sampler uses the default learner whatever it is.
@@ -226,6 +228,8 @@ def train(
     sequential = procedure == "sequential"
     if joint_cap is None:
         joint_cap = 0 if sequential else DEFAULT_JOINT_CAP
+    if space_budget is None:
+        space_budget = default_space_budget(spec.name)
     _check_counts(seeds=seeds, joint_cap=joint_cap, refine_steps=refine_steps, batch=batch,
                   active_budget=active_budget, space_budget=space_budget)
     test = SequentialTest(threshold=threshold, batch=batch, max_seeds=seeds) if sequential \
