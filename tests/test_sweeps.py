@@ -341,33 +341,39 @@ def test_process_pool_gives_the_serial_table_and_a_rerun_runs_nothing(
     assert sum(exec_log(exec_log_path).values()) == 32
 
 
+def _run_direct(executor, fn, tools, masses) -> set[int]:
+    """Run ``fn`` on ``tools`` x ``masses`` (seed 0) through ``executor.run``, check every
+    outcome against a direct call, and return the pids of the processes that ran them."""
+    context = WorkerContext(fn, {t.content_hash: t for t in tools})
+    specs = [JobSpec(f"{t.name}-{m}", "box-push", t.content_hash, m, 0) for t in tools
+             for m in masses]
+    got = {o.key: o for o in executor.run(context, specs)}
+    expected = {f"{t.name}-{m}": fn("box-push", t, seed=0, mass=m) for t in tools for m in masses}
+    assert {k: (o.error, o.success, o.metrics) for k, o in got.items()} == \
+        {k: (None, e["success"], e["metrics"]) for k, e in expected.items()}
+    return {int(o.worker.rsplit(":", 1)[1]) for o in got.values()}
+
+
+def _two_sweeps(executor) -> set[int]:
+    """Two sweeps with different tools and rollout functions; the pids that ran them."""
+    first = _run_direct(executor, box_rollout,
+                        [box_tool("a"), box_tool("b", size=(0.2, 0.1, 0.05))], [None])
+    second = _run_direct(executor, mass_edit_rollout, [box_tool("c", mass=0.9)], [None, 1.4, 2.0])
+    return first | second
+
+
 @pytest.mark.skipif(sys.platform == "win32", reason="reads /proc")
 def test_one_pool_serves_every_sweep_until_close_and_each_sweep_gets_its_own_context():
     """A training run makes about twenty sweeps: the workers are kept between them, each
     sweep's jobs run with that sweep's tools and rollout function, and close() stops them."""
     pool = LocalProcessExecutor(n_workers=2)
-
-    def run(fn, tools, masses):
-        context = WorkerContext(fn, {t.content_hash: t for t in tools})
-        specs = [JobSpec(f"{t.name}-{m}", "box-push", t.content_hash, m, 0)
-                 for t in tools for m in masses]
-        got = {o.key: o for o in pool.run(context, specs)}
-        expected = {f"{t.name}-{m}": fn("box-push", t, seed=0, mass=m) for t in tools
-                    for m in masses}
-        assert {k: (o.error, o.success, o.metrics) for k, o in got.items()} == \
-            {k: (None, e["success"], e["metrics"]) for k, e in expected.items()}
-        return {int(o.worker.rsplit(":", 1)[1]) for o in got.values()}
-
-    first = run(box_rollout, [box_tool("a"), box_tool("b", size=(0.2, 0.1, 0.05))], [None])
-    # Another rollout function and other tools: the same workers load the new context.
-    second = run(mass_edit_rollout, [box_tool("c", mass=0.9)], [None, 1.4, 2.0])
-    workers = first | second
+    workers = _two_sweeps(pool)
     assert len(workers) <= 2, "a sweep started new worker processes"
     assert workers <= _children(os.getpid())
     pool.close()
     assert _wait_gone(workers), "close() left the workers running"
     # A sweep after close() starts a new pool.
-    assert run(box_rollout, [box_tool("d")], [None]).isdisjoint(workers)
+    assert _run_direct(pool, box_rollout, [box_tool("d")], [None]).isdisjoint(workers)
     pool.close()
 
 
@@ -673,6 +679,8 @@ def test_ray_executor_gives_the_process_pool_table(tmp_path):
         executor = RayExecutor(n_workers=2)
         assert executor.n_workers == 2
         result = sweep(sweep_jobs(), tmp_path / "ray.sqlite", executor)
+        # The actors are kept between sweeps, and load each sweep's own context.
+        assert len(_two_sweeps(executor)) <= 2, "a sweep started new actors"
         tool = box_tool("a")
         with pytest.raises(JobFailedError, match="Ray actor died") as info:
             sweep([Job("box-push", tool), Job("crash", tool)], tmp_path / "crash.sqlite", executor)

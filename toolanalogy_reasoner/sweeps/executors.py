@@ -524,19 +524,31 @@ def _import_ray() -> Any:
 
 
 class _RayActorBody:
-    """The body of a Ray actor that holds the sweep context and runs jobs one at a time."""
+    """The body of a Ray actor: it holds one sweep's context at a time and runs its jobs one
+    after another."""
 
-    def __init__(self, payload: bytes) -> None:
-        self._context, self._error = _load_context(payload)
+    def __init__(self) -> None:
+        self._ticket: int | None = None
+        self._context: WorkerContext | None = None
+        self._error: str | None = "actor not initialised"
 
-    def run(self, spec: JobSpec) -> JobOutcome:
+    def run(self, ticket: int, boxed_payload: list[Any], spec: JobSpec) -> JobOutcome:
+        """Run ``spec``; on the first job of sweep ``ticket`` fetch its context (the object
+        reference in ``boxed_payload``, boxed so that Ray does not fetch it for every job)."""
+        if ticket != self._ticket:
+            import ray
+
+            self._context = None
+            self._context, self._error = _load_context(ray.get(boxed_payload[0]))
+            self._ticket = ticket
         if self._context is None:
             return _failed(spec, self._error or "actor not initialised")
         return execute_job(self._context, spec)
 
 
 class RayExecutor(Executor):
-    """Runs jobs on Ray actors: one actor per worker, each holding the tools once.
+    """Runs jobs on Ray actors: one actor per worker, kept between sweeps until :meth:`close`;
+    each actor fetches a sweep's context (the rollout function and its tools) once.
 
     If Ray is not initialised yet, ``ray.init(address=address, **init_kwargs)`` is called and
     :meth:`close` shuts Ray down again; an already initialised Ray is used as it is and left
@@ -574,6 +586,8 @@ class RayExecutor(Executor):
         self.n_workers = n_workers
         self.num_cpus = num_cpus
         self._actor_cls = ray.remote(num_cpus=num_cpus)(_RayActorBody)
+        self._actors: list[Any] = []
+        self._sweeps = 0
 
     def __repr__(self) -> str:
         return f"RayExecutor(n_workers={self.n_workers})"
@@ -582,17 +596,22 @@ class RayExecutor(Executor):
         self, context: WorkerContext, specs: Sequence[JobSpec]
     ) -> Generator[JobOutcome, None, None]:
         ray = self._ray
-        payload = ray.put(_pickle_context(context))
+        boxed = [ray.put(_pickle_context(context))]
+        self._sweeps += 1
+        ticket = self._sweeps
         pending = deque(specs)
         crashes: Counter[str] = Counter()
-        actors = [self._actor_cls.remote(payload) for _ in range(min(self.n_workers, len(specs)))]
+        while len(self._actors) < min(self.n_workers, len(specs)):
+            self._actors.append(self._actor_cls.remote())
+        actors = self._actors
         idle = list(actors)
         in_flight: dict[Any, tuple[JobSpec, Any]] = {}
+        finished = False
         try:
             while pending or in_flight:
                 while pending and idle:
                     actor, spec = idle.pop(), pending.popleft()
-                    in_flight[actor.run.remote(spec)] = (spec, actor)
+                    in_flight[actor.run.remote(ticket, boxed, spec)] = (spec, actor)
                 ready, _ = ray.wait(list(in_flight), num_returns=1)
                 for ref in ready:
                     spec, actor = in_flight.pop(ref)
@@ -600,7 +619,8 @@ class RayExecutor(Executor):
                         outcome = ray.get(ref)
                     except ray.exceptions.RayActorError:
                         crashes[spec.key] += 1
-                        actor = self._actor_cls.remote(payload)  # replace the dead actor
+                        actors.remove(actor)
+                        actor = self._actor_cls.remote()  # replace the dead actor
                         actors.append(actor)
                         if crashes[spec.key] < _RAY_ATTEMPTS:
                             pending.appendleft(spec)
@@ -614,12 +634,20 @@ class RayExecutor(Executor):
                         outcome = _failed(spec, f"Ray could not run this job: {exc!r}")
                     idle.append(actor)
                     yield outcome
+            finished = True
         finally:
-            for actor in actors:
-                ray.kill(actor)
+            if not finished:  # stop the rollouts still running: their results cannot be stored
+                self._kill_actors()
+
+    def _kill_actors(self) -> None:
+        for actor in self._actors:
+            self._ray.kill(actor)
+        self._actors.clear()
 
     def close(self) -> None:
-        """Shut Ray down if this executor started it."""
+        """Stop the actors, and shut Ray down if this executor started it."""
+        if self._ray.is_initialized():
+            self._kill_actors()
         if self._owns_ray and self._ray.is_initialized():
             self._ray.shutdown()
         self._owns_ray = False
