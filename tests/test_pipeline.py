@@ -490,7 +490,8 @@ def test_the_default_rule_calls_fresh_joint_edits_like_the_simulator(pull_traini
     own, never used for anything else), simulated on 2 seeds each and judged from their exact
     causal values: the default rule (the success model) is right on >= 80 % of the rollouts and
     beats the working-range box, whose independent ranges cannot hold the interactions. On
-    this draw: 89.3 % against the box's 82.0 %. A model without interior data fails it: the
+    this draw: 87.0 % (89.3 % with 256 design points, before pull's default became 128) against
+    the box's 82.0 %. A model without interior data fails it: the
     success model trained without the space-filling design (``space_budget=0``) scores 79.0 %.
     """
     from toolanalogy_reasoner.benchmark.ablation import rule_accuracy
