@@ -348,8 +348,9 @@ class LocalProcessExecutor(Executor):
     Workers start with ``spawn`` (or ``forkserver``), never ``fork``: forking a process that
     holds MuJoCo, OpenGL or torch threads is unsafe. The pool is started by the first sweep
     and kept for the next ones until :meth:`close` (or until the executor is garbage
-    collected): starting a spawned worker and warming it up (imports, the robot model) costs
-    1-2 s, and a training run makes about twenty sweeps. Each sweep's context (the rollout
+    collected): starting spawned workers and warming them up (imports, the robot model) left
+    gaps of 1.5-3.8 s between a training run's batches, and a training run makes about twenty
+    sweeps. Each sweep's context (the rollout
     function and its tools) is pickled once into a file in a private temporary folder; each
     worker reads it before its first job of that sweep, then receives only small job specs.
     Workers exit by themselves when the sweep process dies.
