@@ -319,6 +319,8 @@ def test_defaults_come_from_the_commands_they_belong_to(monkeypatch):
         train["seeds"].default, train["n_values"].default, train["refine_steps"].default)
     assert config.gt_seeds == inspect.signature(ground_truth.ground_truth).parameters[
         "seeds"].default
+    assert (config.space_budget, config.active_budget) == (
+        train["space_budget"].default, train["active_budget"].default)
 
     class Other:  # the Selector with another default: the bench follows it
         def __init__(self, model, *, method="fast"):
@@ -555,6 +557,27 @@ def test_report_only_rebuilds_the_report_from_the_json_files(quick_run, tmp_path
 def test_report_only_without_results_names_the_command(tmp_path, capsys):
     assert main(["bench", "--out", str(tmp_path), "--report-only"]) == 2
     assert "toolanalogy bench --out" in capsys.readouterr().err
+
+
+def test_the_training_budgets_reach_the_benchmark_from_the_command_line(tmp_path, monkeypatch,
+                                                                        capsys):
+    seen = []
+
+    def fake_run(config, out, **_kwargs):
+        seen.append(config)
+        return {}
+
+    monkeypatch.setattr(bench, "run_benchmark", fake_run)
+    for extra, quick in (([], False), (["--quick"], True)):
+        args = ["bench", "--tasks", "pull", "--out", str(tmp_path), "--space-budget", "64",
+                "--active-budget", "10", *extra]
+        assert main(args) == 0
+        assert (seen[-1].space_budget, seen[-1].active_budget, seen[-1].quick) == (64, 10, quick)
+        assert seen[-1].train_settings()["space_budget"] == 64
+    assert main(["bench", "--tasks", "pull", "--out", str(tmp_path)]) == 0
+    assert seen[-1].space_budget is None  # each task's own design size
+    assert main(["bench", "--tasks", "pull", "--out", str(tmp_path), "--space-budget", "-1"]) == 2
+    assert "space_budget must be an integer >= 0, got -1" in capsys.readouterr().err
 
 
 def test_bench_help_lists_the_options(capsys):

@@ -201,6 +201,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         print(f"wrote {write_report(args.out)} and the plots")
         return 0
     given = {k: getattr(args, k) for k in ("seeds", "gt_seeds", "train_seeds", "joint_cap",
+                                            "space_budget", "active_budget",
                                             "generated_seeds", "generated_observed",
                                             "classifier")
              if getattr(args, k) is not None}
@@ -503,6 +504,11 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--joint-cap", type=int, default=None, metavar="N",
                    help="joint-grid settings in training (default 0: the grid only fills the "
                    "model's interaction table, not the working ranges; train's default is 48)")
+    p.add_argument("--space-budget", type=int, default=None, metavar="N",
+                   help="rollouts of the training's space-filling design (default train's: 128 "
+                   "for pull, 256 for scoop and reach; --quick 20)")
+    p.add_argument("--active-budget", type=int, default=None, metavar="N",
+                   help="rollouts of the training's active sampling (default 200; --quick 20)")
     p.add_argument("--methods", default=None,
                    help="comma-separated subset of ours,vlm_rgb,vlm_tobj,dino,magic,cotdet,"
                    "gt_object (default all)")
