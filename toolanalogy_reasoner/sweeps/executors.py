@@ -332,11 +332,16 @@ def _run_in_pool_worker(ticket: str, spec: JobSpec) -> JobOutcome:
     return execute_job(_WORKER_CONTEXT, spec)
 
 
-def _release_pool(state: dict[str, Any]) -> None:
-    """Shut a pool down without waiting for it and remove its context folder."""
+def _stop_pool(state: dict[str, Any], *, wait: bool) -> None:
+    """Shut down the pool held in ``state`` (if any), cancelling jobs not yet started."""
     pool = state.pop("pool", None)
     if pool is not None:
-        pool.shutdown(wait=False, cancel_futures=True)
+        pool.shutdown(wait=wait, cancel_futures=True)
+
+
+def _release_pool(state: dict[str, Any]) -> None:
+    """Shut a pool down without waiting for it and remove its context folder."""
+    _stop_pool(state, wait=False)
     folder = state.pop("folder", None)
     if folder is not None:
         shutil.rmtree(folder, ignore_errors=True)
@@ -416,11 +421,6 @@ class LocalProcessExecutor(Executor):
             self._state["pool"] = self._new_pool()
         return self._state["pool"]
 
-    def _drop_pool(self, *, wait: bool) -> None:
-        pool = self._state.pop("pool", None)
-        if pool is not None:
-            pool.shutdown(wait=wait, cancel_futures=True)
-
     def _context_file(self, payload: bytes) -> str:
         """Write a sweep's pickled context where the workers read it; returns its path."""
         if "folder" not in self._state:
@@ -433,7 +433,7 @@ class LocalProcessExecutor(Executor):
     def close(self) -> None:
         """Stop the worker processes (after their current jobs) and remove the context files.
         A later sweep starts a new pool."""
-        self._drop_pool(wait=True)
+        _stop_pool(self._state, wait=True)
         _release_pool(self._state)
 
     def run(
@@ -502,7 +502,7 @@ class LocalProcessExecutor(Executor):
                     for proc in list((getattr(pool, "_processes", None) or {}).values()):
                         proc.terminate()
                 if broken or not finished:
-                    self._drop_pool(wait=finished)
+                    _stop_pool(self._state, wait=finished)
             if broken:
                 restarts += 1
                 if restarts > self.max_pool_restarts:
