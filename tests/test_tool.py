@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 import trimesh
@@ -221,6 +223,21 @@ def test_bowl_shell_collision_keeps_the_bowl_open():
     assert not any(
         trimesh.convex.convex_hull(s.vertices).contains(inside)[0] for s in tool.collision_shapes()
     )
+
+
+@pytest.mark.parametrize("depth", [0.0, 0.004, 0.02, 0.06])
+def test_bowl_shell_surface_is_closed_and_wound_outwards(depth):
+    """The shell's mesh is built wound outwards without a winding repair: it must be closed,
+    consistently wound, enclose about its plate's volume, and face up inside the bowl."""
+    head = BowlShell(length=0.07, width=0.05, depth=depth, thickness=0.004)
+    mesh = head.mesh()
+    assert mesh.is_watertight and mesh.is_winding_consistent
+    # The wall is 4 mm thick under an inner surface of at least the ellipse's area.
+    ellipse = math.pi * 0.035 * 0.025
+    assert 0.004 * ellipse * 0.98 < mesh.volume < 0.004 * ellipse * 3.0
+    hit, _, tri = mesh.ray.intersects_location([[0.035, 0.0, 0.5]], [[0.0, 0.0, -1.0]])
+    first = tri[np.argmax(hit[:, 2])]  # the inner surface, seen from above the bowl
+    assert mesh.face_normals[first][2] > 0.5
 
 
 def test_tools_pickle_with_their_hash():

@@ -353,34 +353,26 @@ class BowlShell(Shape):
         return (du + 1) * self.length / 2, dv * self.width / 2
 
     def mesh(self) -> trimesh.Trimesh:
+        """The closed surface: the inner paraboloid on a (17, 17) grid, the same grid lowered
+        by ``thickness`` underneath, and the rim's side wall; every face wound outwards by
+        construction (so no winding repair is needed)."""
         n = 16
         x, y = self._grid(n)
         top = np.stack([x, y, self.surface_z(x, y)], axis=-1).reshape(-1, 3)
         bottom = top - np.array([0, 0, self.thickness])
-        verts = np.vstack([top, bottom])
-        faces = []
-        off = (n + 1) ** 2
-
-        def idx(i: int, j: int) -> int:
-            return i * (n + 1) + j
-
-        for i in range(n):
-            for j in range(n):
-                a, b, c, d = idx(i, j), idx(i + 1, j), idx(i + 1, j + 1), idx(i, j + 1)
-                faces += [
-                    [a, b, c],
-                    [a, c, d],
-                    [off + a, off + c, off + b],
-                    [off + a, off + d, off + c],
-                ]
-        ring = [idx(i, 0) for i in range(n)] + [idx(n, j) for j in range(n)]
-        ring += [idx(i, n) for i in range(n, 0, -1)] + [idx(0, j) for j in range(n, 0, -1)]
-        for k in range(len(ring)):
-            a, b = ring[k], ring[(k + 1) % len(ring)]
-            faces += [[a, off + b, b], [a, off + a, off + b]]
-        mesh = trimesh.Trimesh(verts, np.array(faces), process=True)
-        mesh.fix_normals()
-        return mesh
+        off = (n + 1) ** 2  # index of the first bottom vertex
+        i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+        a = (i * (n + 1) + j).ravel()  # each cell's corners a (i, j), b (i+1, j), c, d (i, j+1)
+        b, c, d = a + n + 1, a + n + 2, a + 1
+        cells = np.stack([a, b, c, a, c, d, off + a, off + c, off + b, off + a, off + d, off + c],
+                         axis=-1).reshape(-1, 3)  # two top, two bottom triangles per cell
+        ring = np.concatenate([np.arange(n) * (n + 1), n * (n + 1) + np.arange(n),
+                               np.arange(n, 0, -1) * (n + 1) + n, np.arange(n, 0, -1)])
+        after = np.roll(ring, -1)
+        sides = np.stack([ring, off + after, after, ring, off + ring, off + after],
+                         axis=-1).reshape(-1, 3)
+        return trimesh.Trimesh(np.vstack([top, bottom]), np.concatenate([cells, sides]),
+                               process=True)
 
     def convex_pieces(self) -> list[CollisionShape]:
         n = self.cells

@@ -46,6 +46,7 @@ __all__ = [
     "facing_weights",
     "foreshortened_mask",
     "sample_surface",
+    "surface_samples",
     "subsample",
     "synthetic_view",
     "visible_mask",
@@ -126,10 +127,27 @@ def sample_surface(mesh: trimesh.Trimesh, n: int,
     Raises:
         GeometryError: n < 1, a mesh without area, or ``rng`` not a Generator.
     """
+    points, normals, _ = surface_samples(mesh, n, rng)
+    return points, normals
+
+
+def surface_samples(mesh: trimesh.Trimesh, n: int,
+                    rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, float]:
+    """:func:`sample_surface`'s points (n, 3) [m] and normals (n, 3), and the mesh's surface
+    area [m^2].
+
+    The face areas and normals are trimesh's own formulas applied to the arrays directly: the
+    same numbers as ``mesh.area_faces`` and ``mesh.face_normals``, without the mesh's cache,
+    whose bookkeeping (hashing the arrays on each access) costs more than the arithmetic on a
+    freshly edited surface of about a thousand faces.
+    """
     rng = _check_rng(rng)
     if int(n) < 1:
         raise GeometryError(f"cannot sample {n} points; ask for at least 1")
-    areas = np.asarray(mesh.area_faces, dtype=np.float64)
+    triangles = np.asarray(mesh.vertices, dtype=np.float64).view(np.ndarray)[
+        np.asarray(mesh.faces).view(np.ndarray)]
+    crosses = trimesh.triangles.cross(triangles)
+    areas = trimesh.triangles.area(crosses=crosses)
     total = float(areas.sum())
     if not np.isfinite(total) or total <= 0.0:
         raise GeometryError("the mesh has no surface area to sample (no faces or degenerate "
@@ -137,11 +155,14 @@ def sample_surface(mesh: trimesh.Trimesh, n: int,
     faces = rng.choice(len(areas), size=int(n), p=areas / total)
     r1 = np.sqrt(rng.random(int(n)))
     r2 = rng.random(int(n))
-    tri = np.asarray(mesh.triangles)[faces]
+    tri = triangles[faces]
     points = ((1.0 - r1)[:, None] * tri[:, 0] + (r1 * (1.0 - r2))[:, None] * tri[:, 1]
               + (r1 * r2)[:, None] * tri[:, 2])
-    normals = np.asarray(mesh.face_normals)[faces]
-    return np.ascontiguousarray(points), np.ascontiguousarray(normals)
+    unit, valid = trimesh.triangles.normals(crosses=crosses)
+    face_normals = unit if valid.all() else np.zeros((len(crosses), 3))
+    if not valid.all():
+        face_normals[valid] = unit  # a degenerate face's normal is zero, as trimesh gives it
+    return np.ascontiguousarray(points), np.ascontiguousarray(face_normals[faces]), total
 
 
 def subsample(points: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:

@@ -62,7 +62,7 @@ from toolanalogy_reasoner.classify.chamfer.config import FitConfig
 from toolanalogy_reasoner.editing import Feature, edit, edited_mesh
 from toolanalogy_reasoner.errors import ClassificationError, ReasonerError
 from toolanalogy_reasoner.geometry.align import align, icp, invert, visible_source
-from toolanalogy_reasoner.geometry.chamfer import sample_surface, subsample
+from toolanalogy_reasoner.geometry.chamfer import sample_surface, subsample, surface_samples
 
 __all__ = ["Candidate", "CandidateMaker", "Editor", "Problem", "shifted"]
 
@@ -265,9 +265,9 @@ class CandidateMaker:
         if edited is None:
             return None
         mesh, tool = edited
-        pts, nrm = sample_surface(mesh, self.config.model_points,
-                                  np.random.default_rng(self.config.seed))
-        radius = math.sqrt(float(mesh.area) / (math.pi * len(pts)))
+        pts, nrm, area = surface_samples(mesh, self.config.model_points,
+                                         np.random.default_rng(self.config.seed))
+        radius = math.sqrt(area / (math.pi * len(pts)))
         return Candidate(sliders, tool, mesh, pts, nrm, cKDTree(pts), pts.mean(axis=0),
                          np.asarray(mesh.vertices, dtype=np.float64), radius)
 
