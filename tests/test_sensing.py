@@ -22,7 +22,7 @@ from toolanalogy_reasoner.perception import (
 )
 from toolanalogy_reasoner.perception.lift import measured_reading, weigh
 from toolanalogy_reasoner.perception.segment import fit_support_plane, segment_candidate
-from toolanalogy_reasoner.perception.sensors import projector_shadow
+from toolanalogy_reasoner.perception.sensors import Sensing, projector_shadow
 
 FOCAL = 289.7  # [px] the close-up camera's: 320 x 240 at 45 deg vertical field of view
 
@@ -112,6 +112,48 @@ def test_the_stick_is_found_from_depth_alone_without_the_puck(stick_close_up):
     assert overlap / (seg.mask | ideal.mask).sum() > 0.65
     assert overlap / seg.mask.sum() > 0.95  # what it keeps is the stick's
     assert abs(seg.support_height) < 0.002  # the table top is z = 0
+
+
+def test_the_workspace_map_holds_the_puck_unless_told_not_to():
+    """Realistic segmentation compares each frame with a map of the workspace as it was just
+    before the candidate was put down (``Sensing.map_movables``, the default): the puck is in
+    it, where it rests, so it is not new. With ``map_movables=False`` the map holds the
+    furniture and the robot only, and the puck's pixels see the table behind it."""
+    refs = {}
+    for movables in (True, False):
+        with SimulatedScene("hockey_stick", "pull",
+                            sensing=Sensing(map_movables=movables)) as scene:
+            refs[movables] = scene.capture(0, scene.fixed_camera()).reference
+    nearer = refs[True] < refs[False] - 0.005  # the puck stands in front of the table
+    assert nearer.sum() > 30  # it is in the overview camera's view (97 px measured)
+    assert not (refs[True] > refs[False] + 1e-6).any()  # nothing else differs
+    assert Sensing().map_movables and REALISTIC.map_movables
+
+
+def test_a_thin_blade_hidden_behind_a_thick_shaft_is_joined_to_the_stick():
+    """A stick edited to a thick shaft and a thin blade (a development draw, seed 7002, whose
+    fit from pixels was 2.7 sweep steps off before the join): where the blade leaves the
+    shaft its visible pixels lie behind the shaft's silhouette, centimetres deeper, and form a
+    cluster of their own. Segmentation step 5 joins it, and what it adds is the stick's (but
+    for edge pixels the lateral noise frays: measured 119 of 128)."""
+    stick = make_tool("hockey_stick")
+    feats = features_for(stick)
+    sliders = {"shaft_length": 0.732, "blade_shaft_angle": -0.274, "blade_length": -0.467,
+               "shaft_diameter": 0.338, "blade_width": -0.766, "blade_thickness": -0.526}
+    truth = edit(stick, {feats[n]: v for n, v in sliders.items()})
+    with SimulatedScene(truth, "pull", sensing=REALISTIC) as scene:
+        camera = observe(scene, seed=1, n_points=None).camera
+        frame = scene.capture(1, camera)
+    with SimulatedScene(truth, "pull", sensing=IDEAL) as scene:
+        true_mask = scene.capture(1, camera).object_mask
+    masks = {join: segment_candidate(frame, REALISTIC.depth, np.random.default_rng(0),
+                                     join_hidden=join).mask for join in (False, True)}
+    added = masks[True] & ~masks[False]
+    assert not (masks[False] & ~masks[True]).any()  # the join only adds
+    assert added.sum() > 60  # measured: 128 pixels of blade
+    assert (added & true_mask).sum() / added.sum() > 0.85
+    recall = {j: (m & true_mask).sum() / true_mask.sum() for j, m in masks.items()}
+    assert recall[True] > recall[False] + 0.01, recall
 
 
 def test_a_realistic_cloud_lies_on_the_object_within_the_depth_noise(stick_close_up):

@@ -49,10 +49,13 @@ def clear_view(env: Any, data: mujoco.MjData) -> None:
     mujoco.mj_camlight(env.model, data)
 
 
-def map_hidden_geoms(env: Any) -> np.ndarray:
-    """Geom ids (k,) a workspace map does not hold: the candidate's and those of movable
-    bodies (free-floating bodies other than the robot: a puck, candies, a bottle)."""
+def map_hidden_geoms(env: Any, movables: bool = False) -> np.ndarray:
+    """Geom ids (k,) a workspace map does not hold: the candidate's and, unless ``movables``,
+    those of movable bodies (free-floating bodies other than the robot: a puck, candies, a
+    bottle)."""
     m = env.model
+    if movables:
+        return np.asarray(env.tool_geom_ids, dtype=int)
     robot_root = m.joint("freejoint").id if isinstance(env, SpotToolEnv) else -1
     movable = {int(m.jnt_bodyid[j]) for j in range(m.njnt)
                if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE and j != robot_root}
@@ -121,10 +124,10 @@ class Shooter:
         mask = np.isin(seg, self.env.tool_geom_ids) & (depth < self.far) & (depth > 0)
         return pose, depth, mask
 
-    def map_depth(self, camera: Any) -> np.ndarray:
-        """Depth (h, w) [m] of the scene without the geoms of :func:`map_hidden_geoms`; 0 where
-        nothing is in view."""
-        hidden = map_hidden_geoms(self.env)
+    def map_depth(self, camera: Any, movables: bool = False) -> np.ndarray:
+        """Depth (h, w) [m] of the scene without the geoms of :func:`map_hidden_geoms` (the
+        movable bodies in view with ``movables``); 0 where nothing is in view."""
+        hidden = map_hidden_geoms(self.env, movables)
         groups = self.model.geom_group[hidden].copy()
         option = mujoco.MjvOption()
         option.geomgroup[:] = 1

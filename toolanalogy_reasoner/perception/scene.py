@@ -196,7 +196,8 @@ class _Stage:
         returns = (shots > 0).sum(axis=0)
         noisy = np.where(2 * returns >= len(shots),
                          shots.sum(axis=0) / np.maximum(returns, 1), 0.0)
-        return DepthFrame(pose, noisy, reference=self.shooter.map_depth(cam), frames=len(shots))
+        reference = self.shooter.map_depth(cam, movables=sensing.map_movables)
+        return DepthFrame(pose, noisy, reference=reference, frames=len(shots))
 
     def close(self) -> None:
         self.shooter.close()

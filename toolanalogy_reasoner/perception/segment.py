@@ -19,11 +19,22 @@ into the candidate's pixels and the height of the surface it rests on, in four s
    linked when within 1.5 cm of each other (single linkage: DBSCAN with one point per core,
    Ester et al. 1996); clusters of fewer than 30 points are dropped as speckle.
 4. **The candidate's cluster** is the one with the largest footprint: the number of 1 cm cells
-   its points cover seen from above. The candidate is the one new object the robot was asked to
-   look at; what else is new is movable clutter the map does not hold (the pull task's 7.6 cm
-   puck, the scoop task's candies, the reach task's bottle) or speckle along the map's edges.
-   A candidate with a smaller footprint than the clutter in view would be missed (none of the
-   source tools or their edits is); the rule was fixed before it was run on any object.
+   its points cover seen from above. The candidate is the one new object the robot was asked
+   to look at. With the default map (``Sensing.map_movables``: the workspace as seen just
+   before the candidate was put down) the task's movable objects are in the map and are not
+   new; with the furniture-only map they are clutter beside the candidate (the pull task's
+   7.6 cm puck, the scoop task's candies, the reach task's bottle), as is speckle along the
+   map's edges. A candidate with a smaller footprint than the clutter in view would be missed
+   (none of the source tools or their edits is); the rule was fixed before it was run on any
+   object.
+5. **Parts hidden at a junction**: a thin part that passes behind a taller one (a thin shaft
+   behind a blade) is seen only from where it comes out, centimetres behind the tall part's
+   near face, so it forms a cluster of its own. A cluster is joined to the candidate when some
+   of its pixels lie within 3 px of the candidate's silhouette and more than three standard
+   deviations behind it there (it disappears behind the candidate), and its points come within
+   10 cm of the candidate's. Only behind: a part in front of another is linked in 3D already.
+   Clutter the map does not hold could be joined this way too (a puck behind a blade tip),
+   which is why the rule needs the movable objects in the map.
 
 Every threshold comes from the depth model (:class:`~toolanalogy_reasoner.perception.sensors.
 DepthNoise`) or is a round geometric figure stated above; none was fitted to objects.
@@ -34,6 +45,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import scipy.ndimage
 import scipy.sparse
 import scipy.sparse.csgraph
 from scipy.spatial import cKDTree
@@ -54,6 +66,8 @@ _LINK_PIXELS = 4.0  # pixel footprints (a far view's dropouts and shadows leave 
 _MIN_CLUSTER = 30  # points; smaller clusters are speckle
 _FOOTPRINT_CELL = 0.01  # [m] cell edge of the footprint that ranks clusters
 _MIN_SUPPORT_POINTS = 20  # background points a support plane needs
+_OCCLUSION_PIXELS = 3  # [px] from the candidate's silhouette a part hidden behind it is seen
+_OCCLUSION_REACH = 0.10  # [m] farthest a hidden part's seen points lie from the candidate's
 
 
 @dataclasses.dataclass(frozen=True)
@@ -133,14 +147,15 @@ def fit_support_plane(points: np.ndarray, tolerance: np.ndarray, rng: np.random.
     return SupportPlane(normal, float(normal @ centre), best_count)
 
 
-def segment_candidate(frame: DepthFrame, model: DepthNoise,
-                      rng: np.random.Generator) -> Segmentation:
+def segment_candidate(frame: DepthFrame, model: DepthNoise, rng: np.random.Generator,
+                      *, join_hidden: bool = True) -> Segmentation:
     """The candidate's pixels in a realistic frame (module docstring).
 
     Args:
         frame: A frame with a ``reference`` (the workspace map's depth).
         model: The depth model whose standard deviations set the thresholds.
         rng: The generator of RANSAC's samples.
+        join_hidden: Join the clusters the candidate hides in part (step 5).
 
     Raises:
         PerceptionError: The frame has no map depth, or nothing new is in view.
@@ -160,7 +175,7 @@ def segment_candidate(frame: DepthFrame, model: DepthNoise,
     rows, cols = np.nonzero(new)
     pts = cam.back_project(depth, new)
     link = np.maximum(_LINK, _LINK_PIXELS * depth[new] / cam.focal)
-    chosen = _largest_footprint(pts, link)
+    chosen, _ = _largest_footprint(pts, link)
     if chosen is None:
         raise PerceptionError("nothing object-sized in view differs from the workspace map; "
                               "use another camera or pose")
@@ -168,10 +183,14 @@ def segment_candidate(frame: DepthFrame, model: DepthNoise,
     if plane is not None:  # drop the support's own noise that the change test let through
         above = plane.above(pts) > _SIGMAS * model.axial_sigma(depth[new]) / averaged
         rows, cols, pts, link = rows[above], cols[above], pts[above], link[above]
-        chosen = _largest_footprint(pts, link)
+        chosen, labels = _largest_footprint(pts, link)
         if chosen is None:
             raise PerceptionError("no object-sized cluster stands above the support surface; "
                                   "use another camera or pose")
+        if join_hidden:
+            z = depth[rows, cols]
+            chosen = _join_hidden(rows, cols, z, pts, labels, chosen, depth.shape,
+                                  _SIGMAS * model.axial_sigma(z) / averaged)
     mask = np.zeros(depth.shape, dtype=bool)
     mask[rows[chosen], cols[chosen]] = True
     obj = pts[chosen]
@@ -195,18 +214,53 @@ def _support(cam, depth: np.ndarray, background: np.ndarray, sigma: np.ndarray,
     return fit_support_plane(bg[idx], tol[idx], rng)
 
 
-def _largest_footprint(points: np.ndarray, link: np.ndarray) -> np.ndarray | None:
+def _largest_footprint(points: np.ndarray, link: np.ndarray,
+                       ) -> tuple[np.ndarray | None, np.ndarray]:
     """Indices of the cluster (see :func:`_clusters`) with the largest footprint among those of
-    at least :data:`_MIN_CLUSTER` points; None when there is none."""
+    at least :data:`_MIN_CLUSTER` points (None when there is none), and every point's cluster
+    label (n,)."""
     labels = _clusters(points, link)
     if len(labels) == 0:
-        return None
+        return None, labels
     sizes = np.bincount(labels)
     big = np.flatnonzero(sizes >= _MIN_CLUSTER)
     if len(big) == 0:
-        return None
+        return None, labels
     best = int(big[int(np.argmax([_footprint(points[labels == c]) for c in big]))])
-    return np.flatnonzero(labels == best)
+    return np.flatnonzero(labels == best), labels
+
+
+def _join_hidden(rows: np.ndarray, cols: np.ndarray, z: np.ndarray, points: np.ndarray,
+                 labels: np.ndarray, chosen: np.ndarray, shape: tuple[int, ...],
+                 margin: np.ndarray) -> np.ndarray:
+    """``chosen`` (indices into the new points) with the clusters it hides in part (module
+    docstring, step 5): clusters of at least :data:`_MIN_CLUSTER` points with a pixel within
+    :data:`_OCCLUSION_PIXELS` of a chosen pixel and deeper than it by more than its ``margin``
+    (n,) [m], whose points come within :data:`_OCCLUSION_REACH` of the chosen points.
+
+    Args:
+        rows, cols: Pixel (n,) of each new point; z: its depth (n,) [m]; points: (n, 3) [m].
+        labels: Cluster (n,) of each point; shape: the image's (h, w).
+    """
+    nearest = np.full(shape, np.inf)
+    nearest[rows[chosen], cols[chosen]] = z[chosen]
+    nearest = scipy.ndimage.minimum_filter(nearest, size=2 * _OCCLUSION_PIXELS + 1,
+                                           mode="constant", cval=np.inf)
+    own = labels[chosen[0]]
+    behind = (labels != own) & (z > nearest[rows, cols] + margin)
+    if not behind.any():
+        return chosen
+    tree = cKDTree(points[chosen])
+    joined = [chosen]
+    sizes = np.bincount(labels)
+    for label in np.unique(labels[behind]):
+        members = np.flatnonzero(labels == label)
+        if sizes[label] < _MIN_CLUSTER:
+            continue
+        gap, _ = tree.query(points[members], k=1, distance_upper_bound=_OCCLUSION_REACH)
+        if np.isfinite(gap).any():
+            joined.append(members)
+    return np.sort(np.concatenate(joined))
 
 
 def _clusters(points: np.ndarray, link: np.ndarray) -> np.ndarray:

@@ -165,11 +165,18 @@ class Sensing:
             can be reproduced. False for the sensor models and measured signals only.
         depth: The depth camera's model (realistic only).
         torque: The joint torque sensors' model (realistic only).
+        map_movables: What the workspace map that realistic segmentation compares each frame
+            against holds. True: the scene as the robot saw it just before the candidate was
+            put down, the task's movable objects (a puck, candies, a bottle) included where
+            they rest, so only the candidate (and whatever it moved) is new. False: the
+            furniture and the robot only, so the movable objects are new clutter beside the
+            candidate, told apart by their footprint (:mod:`.segment`).
     """
 
     ideal: bool = False
     depth: DepthNoise = DepthNoise()
     torque: TorqueNoise = TorqueNoise()
+    map_movables: bool = True
 
     @property
     def name(self) -> str:
