@@ -168,6 +168,25 @@ def test_the_ablation_summary_separates_inferred_and_measured_values():
     assert all(c["n"] == 4 for c in summary["accuracy_by_k_measured"])
 
 
+def test_objects_ours_could_not_observe_count_as_rejections_from_pixels():
+    """Table 1 rejects a candidate the camera could not see; the ablation's from-pixels
+    accuracy counts it the same way: a not-observed object scores its rollouts' failures."""
+    objects = _objects()
+    unseen = {**objects[2], "observed": True, "suitable": None, "inferred": None,
+              "error": "not observed (rejected): the object is not visible"}  # outcomes (1, 0)
+    failing = {**objects[3], "observed": True, "suitable": None, "inferred": None,
+               "error": "not observed (rejected)"}  # outcomes (0, 0)
+    summary = ablation.ablation_summary([objects[0], objects[1], unseen, failing], _model())
+    seen_only = ablation.ablation_summary(objects[:2], _model())
+    inferred = summary["rules_inferred"]["working-range"]
+    before = seen_only["rules_inferred"]["working-range"]
+    assert summary["n_classified"] == 2 and inferred["not_observed"] == 2
+    assert inferred["n"] == 4 and before["n"] == 2
+    # The two observed objects score as before; the unseen ones 0.5 and 1.0 as rejections.
+    assert inferred["accuracy"] == pytest.approx((2 * before["accuracy"] + 0.5 + 1.0) / 4)
+    assert ablation.results_entry(summary)["inferred"] == inferred["accuracy"]
+
+
 def _heavy_needs_length(length: np.ndarray, mass: np.ndarray) -> np.ndarray:
     """Synthetic truth: suitable when longer than 0.3 m [m] and lighter than 1.5 kg/m times the
     length less 0.15 kg [kg] (0.3 kg at 0.3 m), a joint boundary no box of ranges follows."""
@@ -552,6 +571,10 @@ def test_report_only_rebuilds_the_report_from_the_json_files(quick_run, tmp_path
 
     assert masked((tmp_path / "results.md").read_text()) == masked((out / "results.md").read_text())
     assert (tmp_path / "ablation.png").is_file()
+    rebuilt = json.loads((tmp_path / "results.json").read_text())["reach"]["ablation"]
+    # The same numbers, and the commit the row was measured on kept.
+    assert rebuilt == json.loads((out / "results.json").read_text())["reach"]["ablation"]
+    assert "commit" in rebuilt
 
 
 def test_report_only_without_results_names_the_command(tmp_path, capsys):

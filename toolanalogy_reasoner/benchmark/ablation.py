@@ -183,7 +183,7 @@ def _agreement(pred: np.ndarray, rates: np.ndarray) -> tuple[float | None, float
 
 
 def rule_accuracy(reports: Sequence[Mapping[str, Any]], labels: Sequence[float],
-                  model: CausalModel) -> dict[str, Any]:
+                  model: CausalModel, rejected: Sequence[float] = ()) -> dict[str, Any]:
     """Accuracy per rollout of each decision rule with every causal feature.
 
     Args:
@@ -191,11 +191,13 @@ def rule_accuracy(reports: Sequence[Mapping[str, Any]], labels: Sequence[float],
             for :func:`ablation_accuracy`.
         labels: Per object, its simulated success rate.
         model: The causal model (its working ranges, and its success model if it has one).
+        rejected: Success rates of further objects that every rule rejects (objects Ours
+            could not observe: the benchmark counts them as rejections).
 
     Returns:
-        ``{"default": rule name, "working-range": {accuracy, stderr, predicted_suitable},
-        "success-model": {..., "abstained": objects outside the support}}`` (no
-        ``"success-model"`` entry for a model file without one).
+        ``{"default": rule name, "working-range": {accuracy, stderr, n, predicted_suitable,
+        not_observed}, "success-model": {..., "abstained": objects outside the support}}``
+        (no ``"success-model"`` entry for a model file without one).
     """
     from toolanalogy_reasoner.classify.success_model import default_rule, model_rule
 
@@ -206,12 +208,14 @@ def rule_accuracy(reports: Sequence[Mapping[str, Any]], labels: Sequence[float],
     rules: dict[str, Any] = {"working-range": ranges}
     if model.meta.get("success_model") is not None:
         rules["success-model"] = model_rule(model, "success-model")
+    extra = np.asarray(rejected, dtype=float)
     for name, rule in rules.items():
         decisions = [rule.decide(v) for v in values]
         pred = np.array([d.suitable for d in decisions], dtype=bool)
-        acc, err = _agreement(pred, rates)
-        out[name] = {"accuracy": acc, "stderr": err, "n": int(len(rates)),
-                     "predicted_suitable": int(pred.sum())}
+        acc, err = _agreement(np.concatenate([pred, np.zeros(len(extra), dtype=bool)]),
+                              np.concatenate([rates, extra]))
+        out[name] = {"accuracy": acc, "stderr": err, "n": int(len(rates) + len(extra)),
+                     "predicted_suitable": int(pred.sum()), "not_observed": int(len(extra))}
         if name == "success-model":
             out[name]["abstained"] = int(sum(d.in_support is False for d in decisions))
     return out
@@ -278,8 +282,9 @@ def learning_curve(objects: Sequence[Mapping[str, Any]], model: CausalModel, *,
 def results_entry(ab: Mapping[str, Any]) -> dict[str, float | None]:
     """``results.json[task]["ablation"]``: accuracies in [0, 1] of the default rule with every
     causal feature: ``ceiling`` (seed noise), ``measured`` (exact feature values, every
-    generated object) and ``inferred`` (Ours from pixels, the observed objects; None when
-    none were observed)."""
+    generated object) and ``inferred`` (Ours from pixels on the objects it was shown, those
+    it could not observe counted as rejections, as Table 1 counts them; None when none were
+    observed)."""
     rules = ab.get("rules") or {}
     inferred = ab.get("rules_inferred") or {}
     default = rules.get("default", "working-range")
@@ -439,7 +444,8 @@ def _objects(sliders: Sequence[dict[str, float]], outcomes: np.ndarray,
                "label": bool(outcome.mean() >= SUITABLE_THRESHOLD), "measured": values,
                "observed": r is not None}
         if r is not None and (r.error is not None or not r.observed):
-            # No inferred values to score: kept out of the from-pixels curve, like a failure.
+            # No inferred values: kept out of the from-pixels curve by k; the rules' accuracy
+            # from pixels counts it as a rejection (ablation_summary).
             obj.update({"suitable": None, "inferred": None, "mass": None, "unchecked": None,
                         "error": r.error or r.explanation})
         elif r is not None:
@@ -478,6 +484,8 @@ def ablation_summary(objects: Sequence[Mapping[str, Any]], model: CausalModel) -
 
     observed = [o for o in objects if o.get("observed", True) and o.get("inferred") is not None
                 and not o.get("error")]
+    unseen = [o for o in objects if o.get("observed") and (o.get("inferred") is None
+                                                          or o.get("error"))]
     known = [o for o in objects if o.get("measured") is not None]  # older runs lack them
     known_obs = [o for o in observed if o.get("measured") is not None]
 
@@ -496,8 +504,8 @@ def ablation_summary(objects: Sequence[Mapping[str, Any]], model: CausalModel) -
            "accuracy_by_k_measured_observed": ablation_accuracy(
                as_measured(known_obs), rates(known_obs), model) if known_obs else [],
            "rules": rule_accuracy(as_measured(known), rates(known), model) if known else {},
-           "rules_inferred": rule_accuracy(observed, rates(observed), model) if observed
-           else {},
+           "rules_inferred": rule_accuracy(observed, rates(observed), model,
+                                           rejected=rates(unseen)) if observed else {},
            "learning_curve": learning_curve(known, model)}
     out["seed_disagreement"] = None if out["seed_agreement"] is None else \
         1.0 - out["seed_agreement"]

@@ -277,6 +277,8 @@ def write_report(out: str | os.PathLike[str]) -> pathlib.Path:
         model_path = out / "models" / f"{task}.json"
         if ab and ab.get("objects") and model_path.is_file():
             ab.update(ablation_summary(ab["objects"], read_model(model_path)))
-            if task in results:
-                results[task]["ablation"] = results_entry(ab)
+            if task in results:  # the row keeps the commit it was measured on
+                kept = {k: v for k, v in (results[task].get("ablation") or {}).items()
+                        if k == "commit"}
+                results[task]["ablation"] = {**results_entry(ab), **kept}
     return _write_report(out, results, details)

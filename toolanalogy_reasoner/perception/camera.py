@@ -139,11 +139,12 @@ class DepthFrame:
         object_mask: (h, w) bool, the candidate's pixels by the simulator's segmentation render
             (ideal sensing only; None otherwise).
         reference: (h, w) [m] the depth the robot's map of the workspace predicts for this
-            camera without the candidate: the static furniture (table, shelf, bowl,
-            obstacles) and the robot itself at its measured joint angles, as a scan of the
-            workspace taken before the candidate was put down and the robot's own model give
-            it; movable things (a puck, candies, a bottle) are not in it. Realistic sensing
-            only (None otherwise); 0 where the map has no surface.
+            camera without the candidate: the furniture (table, shelf, bowl, obstacles), the
+            robot itself at its measured joint angles and, with ``Sensing.map_movables`` (the
+            default), the task's movable objects (a puck, candies, a bottle) where they rest,
+            as a scan of the workspace taken just before the candidate was put down and the
+            robot's own model give it. Realistic sensing only (None otherwise); 0 where the
+            map has no surface.
         frames: How many frames ``depth`` averages (its noise is the depth model's divided by
             the square root of this).
     """
