@@ -513,7 +513,8 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
                    help="comma-separated subset of ours,vlm_rgb,vlm_tobj,dino,magic,cotdet,"
                    "gt_object (default all)")
     p.add_argument("--report-only", action="store_true",
-                   help="only rebuild DIR/results.md and the plots from DIR's JSON files")
+                   help="only rebuild DIR/results.md, the plots and the ablation rows of "
+                        "DIR/results.json from DIR's JSON files (nothing is simulated)")
     p.add_argument("--ideal-sensing", action="store_true",
                    help="Ours with exact depth, the simulator's object mask and the privileged "
                    "weighing (default realistic sensing, docs/sensing.md)")

@@ -252,10 +252,11 @@ def _write_report(out: pathlib.Path, results: Mapping[str, Any],
 
 
 def write_report(out: str | os.PathLike[str]) -> pathlib.Path:
-    """Rebuild ``results.md`` and the plots from ``DIR/results.json`` and ``DIR/details.json``.
+    """Rebuild ``results.md``, the plots and the ablation rows of ``DIR/results.json`` from
+    ``DIR/results.json`` and ``DIR/details.json``.
 
-    Nothing is simulated or observed. The ablation curves are recomputed from the recorded
-    inferred values and labels with
+    Nothing is simulated or observed. The ablation curves and rows are recomputed from the
+    recorded inferred values and labels with
     :func:`~toolanalogy_reasoner.benchmark.ablation.ablation_accuracy` and the model files in
     ``DIR/models`` (so a change of the decision rule shows without a rerun).
 
@@ -281,4 +282,5 @@ def write_report(out: str | os.PathLike[str]) -> pathlib.Path:
                 kept = {k: v for k, v in (results[task].get("ablation") or {}).items()
                         if k == "commit"}
                 results[task]["ablation"] = {**results_entry(ab), **kept}
+    (out / "results.json").write_text(json.dumps(results, indent=2, allow_nan=False) + "\n")
     return _write_report(out, results, details)
