@@ -233,13 +233,14 @@ def _write_outputs(out: pathlib.Path, results: Mapping[str, Any],
     order = {t: i for i, t in enumerate(TASKS)}
     results = {t: results[t] for t in sorted(results, key=lambda t: order.get(t, len(order)))}
     details["tasks"] = {t: details["tasks"][t] for t in results if t in details["tasks"]}
-    (out / "results.json").write_text(json.dumps(results, indent=2, allow_nan=False) + "\n")
     _write_report(out, results, details)
 
 
 def _write_report(out: pathlib.Path, results: Mapping[str, Any],
                   details: Mapping[str, Any]) -> pathlib.Path:
-    """Write ``details.json``, the plots and ``results.md``; the path of ``results.md``."""
+    """Write ``results.json``, ``details.json``, the plots and ``results.md``; the path of
+    ``results.md``."""
+    (out / "results.json").write_text(json.dumps(results, indent=2, allow_nan=False) + "\n")
     (out / "details.json").write_text(json.dumps(jsonable(details, finite=True), indent=2,
                                                  allow_nan=False) + "\n")
     plots = {"sensitivity": plot_sensitivity_bars(details, out / "sensitivity.png"),
@@ -282,5 +283,4 @@ def write_report(out: str | os.PathLike[str]) -> pathlib.Path:
                 kept = {k: v for k, v in (results[task].get("ablation") or {}).items()
                         if k == "commit"}
                 results[task]["ablation"] = {**results_entry(ab), **kept}
-    (out / "results.json").write_text(json.dumps(results, indent=2, allow_nan=False) + "\n")
     return _write_report(out, results, details)

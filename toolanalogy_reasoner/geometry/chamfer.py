@@ -158,10 +158,11 @@ def surface_samples(mesh: trimesh.Trimesh, n: int,
     tri = triangles[faces]
     points = ((1.0 - r1)[:, None] * tri[:, 0] + (r1 * (1.0 - r2))[:, None] * tri[:, 1]
               + (r1 * r2)[:, None] * tri[:, 2])
-    unit, valid = trimesh.triangles.normals(crosses=crosses)
-    face_normals = unit if valid.all() else np.zeros((len(crosses), 3))
-    if not valid.all():
-        face_normals[valid] = unit  # a degenerate face's normal is zero, as trimesh gives it
+    unit, valid = trimesh.triangles.normals(crosses=crosses)  # (valid faces, 3)
+    face_normals = unit
+    if not valid.all():  # a degenerate face's normal is zero, as trimesh gives it
+        face_normals = np.zeros((len(crosses), 3))
+        face_normals[valid] = unit
     return np.ascontiguousarray(points), np.ascontiguousarray(face_normals[faces]), total
 
 

@@ -174,23 +174,23 @@ def segment_candidate(frame: DepthFrame, model: DepthNoise, rng: np.random.Gener
                               "not in the picture; use another camera or pose")
     rows, cols = np.nonzero(new)
     pts = cam.back_project(depth, new)
-    link = np.maximum(_LINK, _LINK_PIXELS * depth[new] / cam.focal)
+    z = depth[new]
+    link = np.maximum(_LINK, _LINK_PIXELS * z / cam.focal)
+    margin = _SIGMAS * model.axial_sigma(z) / averaged  # (n,) [m] what separates two surfaces
     chosen, _ = _largest_footprint(pts, link)
     if chosen is None:
         raise PerceptionError("nothing object-sized in view differs from the workspace map; "
                               "use another camera or pose")
     plane = _support(cam, depth, seen & ~new, ref_sigma, pts[chosen], rng)
     if plane is not None:  # drop the support's own noise that the change test let through
-        above = plane.above(pts) > _SIGMAS * model.axial_sigma(depth[new]) / averaged
-        rows, cols, pts, link = rows[above], cols[above], pts[above], link[above]
+        above = plane.above(pts) > margin
+        rows, cols, pts, link, z, margin = (a[above] for a in (rows, cols, pts, link, z, margin))
         chosen, labels = _largest_footprint(pts, link)
         if chosen is None:
             raise PerceptionError("no object-sized cluster stands above the support surface; "
                                   "use another camera or pose")
         if join_hidden:
-            z = depth[rows, cols]
-            chosen = _join_hidden(rows, cols, z, pts, labels, chosen, depth.shape,
-                                  _SIGMAS * model.axial_sigma(z) / averaged)
+            chosen = _join_hidden(rows, cols, z, pts, labels, chosen, depth.shape, margin)
     mask = np.zeros(depth.shape, dtype=bool)
     mask[rows[chosen], cols[chosen]] = True
     obj = pts[chosen]
