@@ -28,7 +28,7 @@ import numpy as np
 
 
 def _step_overhead(env_id: str, steps: int, blocks: int = 7) -> tuple[float, float, float]:
-    """Per control step: env.step time, raw mj_step x frame_skip time, and their ratio.
+    """Per control step: env.step time, raw ``mj_step(nstep=frame_skip)`` time, and their ratio.
 
     Both replay the same physics (same reset, zero action, so the same actuator targets), in
     interleaved blocks; the fastest block of each is kept. Times are this thread's CPU time
@@ -52,10 +52,10 @@ def _step_overhead(env_id: str, steps: int, blocks: int = 7) -> tuple[float, flo
         env.step(action)  # the same targets as the env run
         model, data = env.model, env.data
         env.reset(seed=0)
-        n = per_block * env.frame_skip
+        skip = env.frame_skip
         t0 = time.thread_time()
-        for _ in range(n):
-            mujoco.mj_step(model, data)
+        for _ in range(per_block):
+            mujoco.mj_step(model, data, skip)  # one call per control step, as env.step makes
         raw_best = min(raw_best, (time.thread_time() - t0) / per_block)
     env.close()
     return env_best, raw_best, env_best / raw_best
@@ -213,8 +213,10 @@ def main(argv: list[str] | None = None) -> None:
     )
     parser.add_argument("--envs", default=",".join(te.ALL_ENV_IDS), help="comma-separated env ids")
     parser.add_argument("--steps", type=int, default=300, help="control steps timed per env")
-    parser.add_argument("--builds", type=int, default=10, help="warm builds timed per env")
-    parser.add_argument("--rollouts", type=int, default=3, help="skill rollouts timed per env")
+    parser.add_argument("--builds", type=int, default=10,
+                        help="warm builds timed per env (0: skip)")
+    parser.add_argument("--rollouts", type=int, default=3,
+                        help="skill rollouts timed per env (0: skip)")
     parser.add_argument("--rebuilds", type=int, default=10,
                         help="tool changes at reset and resets timed per env (0: skip)")
     parser.add_argument("--vector-envs", default="1,2,4",
@@ -229,8 +231,10 @@ def main(argv: list[str] | None = None) -> None:
     )
     for env_id in [e for e in args.envs.split(",") if e]:
         step, raw, ratio = _step_overhead(env_id, args.steps)
-        cold, warm = _build_times(env_id, args.builds)
-        roll, rate, over_physics = _rollout_time(env_id, args.rollouts)
+        nan = float("nan")  # a figure not measured (--builds 0, --rollouts 0)
+        cold, warm = _build_times(env_id, args.builds) if args.builds > 0 else (nan, nan)
+        roll, rate, over_physics = (_rollout_time(env_id, args.rollouts) if args.rollouts > 0
+                                    else (nan, nan, nan))
         print(
             f"{env_id:14s} {step * 1e6:10.0f} {raw * 1e6:9.0f} {ratio:8.2f}x {cold * 1e3:16.1f} "
             f"{warm * 1e3:16.1f} {roll:12.2f} {rate:8.0%} {over_physics:15.2f}x",

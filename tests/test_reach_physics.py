@@ -170,3 +170,29 @@ def test_the_stepping_controller_puts_the_front_feet_on_the_step_box_top():
     np.testing.assert_allclose(feet[:, :2], stance.feet[:, :2], atol=0.03)
     assert np.all(np.abs(feet[:, 2] - stance.feet[:, 2]) < 0.03)
     env.close()
+
+
+def test_foot_contacts_agree_with_the_contact_list_for_every_geom_set():
+    """One pass over the contacts serves several geom sets; each answer equals a check of
+    every contact against that set (feet on the floor, on the platform, on arbitrary sets)."""
+    env = ToolReachEnv()
+    env.reset(seed=0)
+    rng = np.random.default_rng(1)
+    m = env.model
+    sets = [env.tool_geom_ids, env._floor_geoms, np.arange(m.ngeom),
+            rng.choice(m.ngeom, m.ngeom // 2, replace=False)]
+    feet = [int(g) for g in env.foot_geom_ids]
+    answers = []
+    for _ in range(25):
+        env.step(rng.uniform(-1.0, 1.0, 7))
+        pairs = [(int(c.geom1), int(c.geom2)) for c in (env.data.contact[i]
+                                                         for i in range(env.data.ncon))]
+        for geoms, got in zip(sets, env.foot_contacts_with(*sets), strict=True):
+            inside = set(int(g) for g in geoms)
+            expected = [any((a == foot and b in inside) or (b == foot and a in inside)
+                            for a, b in pairs) for foot in feet]
+            assert got.tolist() == expected
+            assert env.foot_contacts(geoms).tolist() == expected
+            answers.append(expected)
+    assert any(any(a) for a in answers) and not all(all(a) for a in answers)
+    env.close()

@@ -216,6 +216,31 @@ def test_a_candy_thrown_out_of_the_bowl_does_not_count(env):
     assert not info["is_success"]
 
 
+def _same_evaluation(a: dict, b: dict) -> bool:
+    return a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
+
+
+def test_the_cached_evaluation_equals_a_fresh_one_at_every_step():
+    """The pile's metrics are cached on the candies' positions (the pile rests most of an
+    episode): at every step, resting or disturbed, they equal a computation from scratch."""
+    env = ToolScoopEnv(start="tool_in_hand")
+    rng = np.random.default_rng(3)
+    env.reset(seed=4)
+    changed = 0
+    for t in range(60):
+        if t in (10, 30):  # disturb the pile: one candy out of the bowl, one onto the rim
+            offset = (0.0, 0.2, 0.01) if t == 10 else (env.layout.rim_radius, 0.0, 0.08)
+            _place_candy(env, t // 10, env.bowl_position + np.array(offset))
+        before = env._pile_cache
+        env.step(rng.uniform(-1.0, 1.0, 7) * (1.0, 1.0, 1.0, 0.2, 0.2, 0.2, 1.0))
+        cached = env.evaluate()
+        changed += env._pile_cache is not before
+        env._pile_cache = env._eval_cache = None
+        assert _same_evaluation(cached, env.evaluate()), t
+    assert changed >= 3  # the cache was refilled when the pile moved, not only at the start
+    env.close()
+
+
 # ---------------------------------------------------------------------- the grasp direction
 def test_fingers_close_across_a_cup_rim_and_hold_it_through_the_lift():
     """At a rim keypoint grasp->contact runs along the rim; the fingers must close across the

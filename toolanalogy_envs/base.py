@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import copy
 import functools
+import math
 import time
 from collections import OrderedDict
 from typing import Any, ClassVar
@@ -28,9 +29,17 @@ from toolanalogy_envs.scene import TOOL_BODY, TOOL_JOINT, add_tool_body, tool_ge
 from toolanalogy_envs.tool import Tool
 from toolanalogy_envs.tool_observation import tool_geometry
 
-__all__ = ["ToolEnv", "resolve_tool"]
+__all__ = ["ToolEnv", "as_slice", "resolve_tool"]
 
 _MAX_QVEL = 1e3  # [m/s or rad/s] any joint faster than this means the integration blew up
+
+
+def as_slice(ids: np.ndarray) -> slice | np.ndarray:
+    """A slice equal to a run of consecutive ids (indexing with it gives a view, not a copy),
+    else the ids themselves."""
+    if len(ids) and np.all(np.diff(ids) == 1):
+        return slice(int(ids[0]), int(ids[-1]) + 1)
+    return ids
 
 
 def resolve_tool(tool: Tool | str | None, default: str, mass: float | None = None) -> Tool:
@@ -68,7 +77,10 @@ class ToolEnv(gym.Env, EzPickle):
         ``_add_fixtures(spec)``: add the task's static and dynamic objects and cameras.
         ``_reset_task()``: randomise the scene from ``self.np_random``; place the tool with
             :meth:`place_tool`.
-        ``_task_obs()``: the task part of the state observation, a flat float array.
+        ``_task_obs()``: the task part of the state observation, a flat float array; or
+            ``_task_obs_parts()``: the same as a list of pieces (arrays, float sequences)
+            that the state observation joins in one ``np.concatenate`` (cheaper per step).
+            A task defines one of the two.
         ``_evaluate()``: a dict with at least ``is_success`` (bool) and task metrics.
         ``_reward_terms(evaluation)``: ``{term: value}``, summed into the reward.
         ``make_skill()``: the task's keypoint controller (used by :func:`rollout`).
@@ -176,6 +188,7 @@ class ToolEnv(gym.Env, EzPickle):
         self._renderer: mujoco.Renderer | None = None
         self._recorder: FrameRecorder | None = None
         self._unstable = False
+        self._keypoints_now: np.ndarray | None = None  # set by step() while its state holds
         self._bind_model()
         self.action_space = self._make_action_space()
         self._action_shape = self.action_space.shape  # read every step; Box.shape is a property
@@ -199,7 +212,8 @@ class ToolEnv(gym.Env, EzPickle):
         self._hull_xy = np.asarray(self.tool.mesh.convex_hull.vertices)[:, :2]  # footprint
         self._kp_names = tuple(self.tool.keypoints)
         self._kp_local = np.array([self.tool.keypoints[k] for k in self._kp_names])  # (k, 3)
-        self._obs_kp = np.array([self._kp_names.index("grasp"), self._kp_names.index("contact")])
+        # Rows of the grasp and contact keypoints in _keypoints_world_array (Python ints).
+        self._obs_kp = (self._kp_names.index("grasp"), self._kp_names.index("contact"))
         self._tool_features = (
             tool_geometry(self.tool, self.tool_points) if self.tool_points > 0 else None
         )
@@ -297,9 +311,14 @@ class ToolEnv(gym.Env, EzPickle):
         return dict(zip(self._kp_names, points, strict=True))
 
     def _keypoints_world_array(self) -> np.ndarray:
-        """Keypoints (k, 3) [m] in the world frame, in ``self._kp_names`` order."""
+        """Keypoints (k, 3) [m] in the world frame, in ``self._kp_names`` order (read only)."""
+        now = self._keypoints_now
+        if now is not None:  # inside step(), after the physics
+            return now
         rot = self.data.xmat[self._tool_body].reshape(3, 3)
-        return self._kp_local @ rot.T + self.data.xpos[self._tool_body]
+        points = self._kp_local @ rot.T + self.data.xpos[self._tool_body]
+        points.flags.writeable = False
+        return points
 
     def tool_contacts(self, other_geoms: np.ndarray) -> int:
         """Number of active contacts between the tool and any geom in ``other_geoms``."""
@@ -398,14 +417,20 @@ class ToolEnv(gym.Env, EzPickle):
         if not self._unstable:
             self._apply_action(np.minimum(np.maximum(action, -1.0), 1.0))  # np.clip, cheaper
             self.physics_step(self.frame_skip)
-        evaluation = self._evaluate()
-        terms = self._reward_terms(evaluation)
+        # The state is fixed from here to the return: reward and observation share one
+        # computation of the keypoints.
+        self._keypoints_now = self._keypoints_world_array()
+        try:
+            evaluation = self._evaluate()
+            terms = self._reward_terms(evaluation)
+            obs = self._get_obs()
+        finally:
+            self._keypoints_now = None
         reward = float(sum(terms.values()))
         info = self._get_info(evaluation)
         info["reward_terms"] = terms
         info.update(self._tool_info())
         terminated = bool(self._unstable or evaluation.get("failed", False))
-        obs = self._get_obs()
         if self.render_mode is not None:
             info["render"] = None  # rendering happens on demand through render()
         return obs, reward, terminated, False, info
@@ -510,15 +535,17 @@ class ToolEnv(gym.Env, EzPickle):
         return gym.spaces.Dict({"state": box, "pointcloud": cloud})
 
     def _state_obs(self) -> np.ndarray:
-        kps = self._keypoints_world_array()[self._obs_kp].ravel()
+        kps = self._keypoints_world_array()
         body = self._tool_body
-        parts = [self._robot_obs(), self.data.xpos[body], self.data.xquat[body], kps,
-                 self._task_obs()]
+        parts = self._robot_obs_parts()  # one concatenate of every piece
+        parts += (self.data.xpos[body], self.data.xquat[body], kps[self._obs_kp[0]],
+                  kps[self._obs_kp[1]])
+        parts += self._task_obs_parts()
         if self._tool_features is not None:
             parts.append(self._tool_features)
         obs = np.concatenate(parts)
-        if not np.isfinite(obs.sum()):  # only after a blow-up (or overflow); keep obs finite
-            obs = np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0)
+        if not math.isfinite(np.add.reduce(obs)):  # only after a blow-up (or overflow)
+            obs = np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0)  # keep obs finite
         return obs
 
     def _get_obs(self):
@@ -528,10 +555,25 @@ class ToolEnv(gym.Env, EzPickle):
         return {"state": state, "pointcloud": self.pointcloud(self.pointcloud_size)}
 
     def _robot_obs(self) -> np.ndarray:
+        """Proprioception, a flat float array (the per-robot bases define its pieces)."""
+        return np.concatenate(self._robot_obs_parts())
+
+    def _robot_obs_parts(self) -> list:
+        """Proprioception as a list of pieces (arrays, float sequences); per-robot hook."""
         raise NotImplementedError
 
     def _task_obs(self) -> np.ndarray:
-        raise NotImplementedError
+        """The task part of the state observation, a flat float array."""
+        return np.concatenate(self._task_obs_parts())
+
+    def _task_obs_parts(self) -> list:
+        """The same as a list of pieces; a task defines this or :meth:`_task_obs`."""
+        if type(self)._task_obs is ToolEnv._task_obs:
+            raise NotImplementedError(
+                f"{type(self).__name__} defines neither _task_obs nor _task_obs_parts; "
+                "define one of them (the task part of the state observation)"
+            )
+        return [self._task_obs()]
 
     # ------------------------------------------------------------------ rendering
     def _get_renderer(self) -> mujoco.Renderer:

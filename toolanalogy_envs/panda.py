@@ -12,13 +12,14 @@ which is the plane z = 0, and faces +x.
 from __future__ import annotations
 
 import functools
+import math
 from typing import ClassVar
 
 import gymnasium as gym
 import mujoco
 import numpy as np
 
-from toolanalogy_envs.base import ToolEnv
+from toolanalogy_envs.base import ToolEnv, as_slice
 from toolanalogy_envs.ik import MinkIK
 from toolanalogy_envs.robots import robot_spec
 
@@ -33,8 +34,8 @@ MAX_GRIPPER_WIDTH = 0.08  # [m]
 _POS_STEP = 0.02  # [m] TCP translation per control step at |action| = 1
 _ROT_STEP = 0.1  # [rad] TCP rotation per control step at |action| = 1
 _GRIPPER_STROKE_TIME = 0.4  # [s] fastest full open-to-closed stroke of RL gripper commands
-_TARGET_LO = np.array([-0.3, -0.9, 0.0])  # [m] box the RL TCP target is kept in
-_TARGET_HI = np.array([1.0, 0.9, 1.2])  # [m]
+_TARGET_LO = (-0.3, -0.9, 0.0)  # [m] box the RL TCP target is kept in
+_TARGET_HI = (1.0, 0.9, 1.2)  # [m]
 _TABLE_HALF = (0.85, 0.8, 0.025)  # [m] table half-sizes
 _TABLE_CENTER = (0.55, 0.0, -0.025)  # [m]
 
@@ -83,13 +84,6 @@ def _add_tcp_site(spec: mujoco.MjSpec) -> None:
         rgba=[1, 0, 0, 0.5],
         group=4,
     )
-
-
-def _as_slice(ids: np.ndarray) -> slice | np.ndarray:
-    """A slice equal to a run of consecutive ids, else the ids themselves."""
-    if len(ids) and np.all(np.diff(ids) == 1):
-        return slice(int(ids[0]), int(ids[-1]) + 1)
-    return ids
 
 
 @functools.lru_cache(maxsize=1)
@@ -175,9 +169,9 @@ class PandaToolEnv(ToolEnv):
         self._arm_act = np.array([m.actuator(f"actuator{i}").id for i in range(1, 8)])
         self._grip_act = m.actuator("actuator8").id
         # Hot paths index with slices (views, no copies) when the ids are contiguous.
-        self._arm_q = _as_slice(self._arm_qadr)
-        self._arm_v = _as_slice(self._arm_vadr)
-        self._arm_u = _as_slice(self._arm_act)
+        self._arm_q = as_slice(self._arm_qadr)
+        self._arm_v = as_slice(self._arm_vadr)
+        self._arm_u = as_slice(self._arm_act)
         self._ctrl_lo = m.actuator_ctrlrange[self._arm_act, 0]
         self._ctrl_hi = m.actuator_ctrlrange[self._arm_act, 1]
         self.table_geom = m.geom("table_top").id
@@ -190,7 +184,9 @@ class PandaToolEnv(ToolEnv):
         )
         self._jac = np.zeros((6, m.nv))
         self._err6 = np.zeros(6)
+        self._err_pos, self._err_rot = self._err6[:3], self._err6[3:]  # views
         self._gram = np.zeros((6, 6))
+        self._gram_diag = self._gram.ravel()[::7]  # a view of the diagonal
         self._sol6 = np.zeros(6)
         self._quat_tmp = np.zeros(4)
         self._quat_tmp2 = np.zeros(4)
@@ -210,6 +206,8 @@ class PandaToolEnv(ToolEnv):
         # The rate-limited RL gripper command starts where the gripper is: open after the
         # default reset, closed on the tool after a tool_in_hand start.
         self._grip_cmd = float(self.data.ctrl[self._grip_act]) / GRIPPER_CTRL_OPEN
+        # The largest change of that command in one control step (read at each reset).
+        self._grip_max_change = self.frame_skip * self.model.opt.timestep / _GRIPPER_STROKE_TIME
         self._target_pos = self.data.site_xpos[self._tcp].copy()
         mujoco.mju_mat2Quat(self._target_quat, self.data.site_xmat[self._tcp])
 
@@ -232,21 +230,24 @@ class PandaToolEnv(ToolEnv):
         return gym.spaces.Box(-1.0, 1.0, shape=(7,), dtype=np.float32)
 
     def _apply_action(self, action: np.ndarray) -> None:
-        pos = self._target_pos
-        pos += _POS_STEP * action[:3]
+        # Seven numbers: Python floats cost less than numpy's per-call overhead here.
+        ax, ay, az, rx, ry, rz, grip = action.tolist()
+        x, y, z = self._target_pos.tolist()
         # Keep the target within a box around the robot so it cannot wind up unreachably far.
-        np.minimum(np.maximum(pos, _TARGET_LO, out=pos), _TARGET_HI, out=pos)
-        rotvec = action[3:6]
-        norm = float(np.sqrt(rotvec @ rotvec))
+        pos = self._target_pos
+        pos[0] = min(max(x + _POS_STEP * ax, _TARGET_LO[0]), _TARGET_HI[0])
+        pos[1] = min(max(y + _POS_STEP * ay, _TARGET_LO[1]), _TARGET_HI[1])
+        pos[2] = min(max(z + _POS_STEP * az, _TARGET_LO[2]), _TARGET_HI[2])
+        norm = math.sqrt(rx * rx + ry * ry + rz * rz)
         if norm > 1e-9:
             delta = self._quat_tmp
-            mujoco.mju_axisAngle2Quat(delta, rotvec / norm, _ROT_STEP * norm)
+            mujoco.mju_axisAngle2Quat(delta, action[3:6] / norm, _ROT_STEP * norm)
             mujoco.mju_mulQuat(self._target_quat, delta, self._target_quat.copy())
         self.set_arm_target(self._dls_step(pos, self._target_quat))
         # Rate-limit the gripper like a real hand (full stroke in 0.4 s): a slammed command lets
         # the 100 N servo drive the fingertips into a thin handle within one control step.
-        max_change = self.frame_skip * float(self.model.opt.timestep) / _GRIPPER_STROKE_TIME
-        wanted = (float(action[6]) + 1.0) / 2.0
+        max_change = self._grip_max_change
+        wanted = (grip + 1.0) / 2.0
         self._grip_cmd += min(max(wanted - self._grip_cmd, -max_change), max_change)
         self.set_gripper(self._grip_cmd)
 
@@ -262,13 +263,13 @@ class PandaToolEnv(ToolEnv):
         err_q = self._quat_tmp
         mujoco.mju_mulQuat(err_q, quat, cur)
         err = self._err6
-        err[:3] = pos - d.site_xpos[self._tcp]
-        mujoco.mju_quat2Vel(err[3:], err_q, 1.0)
+        np.subtract(pos, d.site_xpos[self._tcp], out=self._err_pos)
+        mujoco.mju_quat2Vel(self._err_rot, err_q, 1.0)
         # (J J^T + damping^2 I) x = err by MuJoCo's in-place Cholesky: a few microseconds less
         # than np.linalg.solve, which matters at one call per control step.
         gram = self._gram
         np.dot(jac, jac.T, out=gram)
-        gram.ravel()[::7] += damping**2
+        self._gram_diag += damping**2
         mujoco.mju_cholFactor(gram, 0.0)
         mujoco.mju_cholSolve(self._sol6, gram, err)
         return d.qpos[self._arm_q] + jac.T @ self._sol6
@@ -276,7 +277,11 @@ class PandaToolEnv(ToolEnv):
     # ------------------------------------------------------------------ low-level API (skills)
     def set_arm_target(self, q: np.ndarray) -> None:
         """Joint position targets (7,) [rad] for the arm actuators (clipped to their ranges)."""
-        self.data.ctrl[self._arm_u] = np.minimum(np.maximum(q, self._ctrl_lo), self._ctrl_hi)
+        ctrl = self.data.ctrl
+        if isinstance(self._arm_u, slice):  # clip straight into the controls (a view)
+            np.minimum(np.maximum(q, self._ctrl_lo), self._ctrl_hi, out=ctrl[self._arm_u])
+        else:
+            ctrl[self._arm_u] = np.minimum(np.maximum(q, self._ctrl_lo), self._ctrl_hi)
 
     def set_gripper(self, opening: float) -> None:
         """Gripper command: 0 closes fully, 1 opens to 8 cm."""
@@ -312,17 +317,15 @@ class PandaToolEnv(ToolEnv):
         fingers = other[self.is_finger_geom[other]]
         return len(set(self.model.geom_bodyid[fingers].tolist())) == 2
 
-    def _robot_obs(self) -> np.ndarray:
+    def _robot_obs_parts(self) -> list:
         d = self.data
         quat = self._quat_obs
         mujoco.mju_mat2Quat(quat, d.site_xmat[self._tcp])
         q = d.qpos
-        return np.concatenate(
-            [
-                q[self._arm_q],
-                d.qvel[self._arm_v],
-                (q[self._finger_qadr[0]] + q[self._finger_qadr[1]],),
-                d.site_xpos[self._tcp],
-                quat,
-            ]
-        )
+        return [
+            q[self._arm_q],
+            d.qvel[self._arm_v],
+            (q[self._finger_qadr[0]] + q[self._finger_qadr[1]],),
+            d.site_xpos[self._tcp],
+            quat,
+        ]

@@ -220,8 +220,8 @@ class SpotToolEnv(ToolEnv):
 
     def _cache_ids(self) -> None:
         m = self.model
-        self._geom_masks: dict[bytes, np.ndarray] = {}
-        self._foot_index: np.ndarray | None = None
+        self._geom_sets: dict[bytes, frozenset[int]] = {}
+        self._foot_of_geom: dict[int, int] | None = None
         self._base_qadr = m.jnt_qposadr[m.joint("freejoint").id]
         self._base_vadr = m.jnt_dofadr[m.joint("freejoint").id]
         self._leg_qadr, self._leg_vadr = _joint_addresses(m, LEG_JOINTS)
@@ -440,32 +440,44 @@ class SpotToolEnv(ToolEnv):
 
     def foot_contacts(self, geoms: np.ndarray) -> np.ndarray:
         """Per foot (4,) bool, FL FR HL HR: does the foot touch any geom in ``geoms``?"""
-        touching = np.zeros(len(FEET), dtype=bool)
-        ncon = self.data.ncon
-        if ncon == 0:
-            return touching
-        key = np.asarray(geoms, dtype=np.int64).tobytes()
-        is_other = self._geom_masks.get(key)
-        if is_other is None:  # a lookup table per geom set, built once
-            is_other = np.zeros(self.model.ngeom, dtype=bool)
-            is_other[np.asarray(geoms, dtype=np.int64)] = True
-            self._geom_masks[key] = is_other
-        if self._foot_index is None:
-            self._foot_index = np.full(self.model.ngeom, -1, dtype=np.int64)
-            self._foot_index[np.asarray(self.foot_geom_ids)] = np.arange(len(self.foot_geom_ids))
-        pairs = self.data.contact.geom[:ncon]
-        f0, f1 = self._foot_index[pairs[:, 0]], self._foot_index[pairs[:, 1]]
-        touching[f0[(f0 >= 0) & is_other[pairs[:, 1]]]] = True
-        touching[f1[(f1 >= 0) & is_other[pairs[:, 0]]]] = True
-        return touching
+        return self.foot_contacts_with(geoms)[0]
 
-    def _robot_obs(self) -> np.ndarray:
+    def foot_contacts_with(self, *geom_sets: np.ndarray) -> list[np.ndarray]:
+        """:meth:`foot_contacts` for each geom set, from one pass over the contacts."""
+        touching = [[False] * len(FEET) for _ in geom_sets]
+        ncon = self.data.ncon
+        if ncon:
+            if self._foot_of_geom is None:
+                self._foot_of_geom = {int(g): i for i, g in enumerate(self.foot_geom_ids)}
+            foot_of = self._foot_of_geom
+            members = [self._geom_set(geoms) for geoms in geom_sets]
+            # A few dozen contacts: plain Python beats numpy's per-call overhead here.
+            for g0, g1 in self.data.contact.geom[:ncon].tolist():
+                f0, f1 = foot_of.get(g0), foot_of.get(g1)
+                if f0 is None and f1 is None:
+                    continue
+                for feet, inside in zip(touching, members, strict=True):
+                    if f0 is not None and g1 in inside:
+                        feet[f0] = True
+                    if f1 is not None and g0 in inside:
+                        feet[f1] = True
+        return [np.array(feet) for feet in touching]
+
+    def _geom_set(self, geoms: np.ndarray) -> frozenset[int]:
+        """``geoms`` as a set of ids, built once per geom set."""
+        key = np.asarray(geoms, dtype=np.int64).tobytes()
+        inside = self._geom_sets.get(key)
+        if inside is None:
+            inside = frozenset(int(g) for g in np.asarray(geoms).ravel())
+            self._geom_sets[key] = inside
+        return inside
+
+    def _robot_obs_parts(self) -> list:
         d = self.data
         base_q = d.qpos[self._base_qadr:self._base_qadr + 7]
         base_v = d.qvel[self._base_vadr:self._base_vadr + 6]
-        return np.concatenate([d.qpos[self._arm_qadr], d.qvel[self._arm_vadr],
-                               d.qpos[self._leg_qadr], base_q, base_v,
-                               d.site_xpos[self._grasp_site]])
+        return [d.qpos[self._arm_qadr], d.qvel[self._arm_vadr], d.qpos[self._leg_qadr], base_q,
+                base_v, d.site_xpos[self._grasp_site]]
 
     def robot_summary(self) -> dict[str, Any]:
         """Stance facts for metrics: step height [m], pitch [rad], foothold x [m], IK error [m]."""

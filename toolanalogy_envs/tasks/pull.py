@@ -317,10 +317,9 @@ class ToolPullEnv(PandaToolEnv):
         scale = 1.0 + (self.layout.puck_radius + 0.02) / max(math.sqrt(x * x + y * y), 1e-9)
         return np.array([x * scale, y * scale, z])
 
-    def _task_obs(self) -> np.ndarray:
-        pos, quat = self.puck_pose()
-        vel = self.data.qvel[self._puck_vadr:self._puck_vadr + 3]
-        return np.concatenate([pos, quat, vel])
+    def _task_obs_parts(self) -> list:
+        q, a = self.data.qpos, self._puck_qadr  # views: the observation copies them
+        return [q[a:a + 7], self.data.qvel[self._puck_vadr:self._puck_vadr + 3]]
 
     def _evaluate(self) -> dict[str, Any]:
         pos = self.data.qpos[self._puck_qadr:self._puck_qadr + 3]  # a view: read, not kept
@@ -345,7 +344,7 @@ class ToolPullEnv(PandaToolEnv):
     def _reward_terms(self, evaluation: dict[str, Any]) -> dict[str, float]:
         w = self.reward_weights
         kps = self._keypoints_world_array()
-        grasp, contact = kps[self._obs_kp[0]], kps[self._obs_kp[1]]
+        grasp, contact = kps[self._obs_kp[0]], kps[self._obs_kp[1]]  # rows: views
         tcp = self.data.site_xpos[self._tcp]
         held = self.tool_held()
         to_grasp, to_place = tcp - grasp, contact - self.behind_puck_point()

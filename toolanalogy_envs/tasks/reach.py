@@ -433,9 +433,8 @@ class ToolReachEnv(SpotToolEnv):
         return self.memo("front_feet_on_platform", self._front_feet_on_platform).copy()
 
     def _front_feet_on_platform(self) -> np.ndarray:
-        on_tool = self.foot_contacts(self.tool_geom_ids)[:2]
-        on_floor = self.foot_contacts(self._floor_geoms)[:2]
-        return on_tool & ~on_floor
+        on_tool, on_floor = self.foot_contacts_with(self.tool_geom_ids, self._floor_geoms)
+        return on_tool[:2] & ~on_floor[:2]
 
     def platform_tilt(self) -> float:
         """Angle [rad] between the platform's z axis and the world vertical."""
@@ -448,13 +447,12 @@ class ToolReachEnv(SpotToolEnv):
         front = np.max(self._tool_points @ self.data.xmat[body, :3] + self.data.xpos[body, 0])
         return float(self.layout.shelf_x - front)
 
-    def _task_obs(self) -> np.ndarray:
+    def _task_obs_parts(self) -> list:
         pos, quat = self.target_pose()
         grasp, _ = self.grasp_pose()
         top = self._keypoints_world_array()[self._kp_names.index(self._top_keypoint)]
         feet = self.front_feet_on_platform().astype(float)
-        return np.concatenate([pos, quat, pos - grasp, top, feet,
-                               [self.body_tilt(), self.platform_tilt()]])
+        return [pos, quat, pos - grasp, top, feet, (self.body_tilt(), self.platform_tilt())]
 
     def _evaluate(self) -> dict[str, Any]:
         lay = self.layout

@@ -10,6 +10,7 @@ from typing import Any, ClassVar
 import mujoco
 import numpy as np
 
+from toolanalogy_envs.base import as_slice
 from toolanalogy_envs.panda import PandaToolEnv
 from toolanalogy_envs.scene import TOOL_BODY
 
@@ -333,6 +334,7 @@ class ToolScoopEnv(PandaToolEnv):
         self._candy_qadr = np.array([m.jnt_qposadr[j] for j in joints])
         self._candy_vadr = np.array([m.jnt_dofadr[j] for j in joints])
         self._candy_body = np.array([m.body(f"candy{i}").id for i in range(lay.candy_count)])
+        self._candy_rows = as_slice(self._candy_body)  # a view of xpos when contiguous
         self.candy_geom_ids = np.array([m.geom(f"candy{i}").id for i in range(lay.candy_count)])
         self.bowl_geom_ids = np.array([g for g in range(m.ngeom)
                                        if m.geom_bodyid[g] == self._bowl_body])
@@ -347,6 +349,7 @@ class ToolScoopEnv(PandaToolEnv):
         self._bowl_pos = self._bowl_nominal.copy()
         self._episode = 0
         self._eval_cache: tuple[tuple, dict[str, Any]] | None = None
+        self._pile_cache: tuple[bytes, np.ndarray, tuple] | None = None
         # Rolling resistance: real candies are not perfect spheres and stop rolling; ideal
         # spheres oscillate in a bowl for seconds and keep the pile awake. Damping on the
         # candies' rotational DOFs models a rolling-resistance coefficient of about 0.005.
@@ -373,6 +376,7 @@ class ToolScoopEnv(PandaToolEnv):
         self._bowl_pos = bowl
         self._episode += 1
         self._eval_cache = None
+        self._pile_cache = None  # the bowl moved: the same positions mean another pile
         self.place_tool(tool_xy, float(yaw), 0.0, anchor=self.near_end_anchor(float(yaw)))
 
     # ------------------------------------------------------------------ queries
@@ -446,8 +450,8 @@ class ToolScoopEnv(PandaToolEnv):
     def _compute_evaluation(self) -> dict[str, Any]:
         lay = self.layout
         d = self.data
-        pos = d.xpos[self._candy_body]  # (n, 3), a copy (fancy indexing)
-        bottom_above_rim = pos[:, 2] - (lay.candy_radius + self.rim_height)
+        pos = d.xpos[self._candy_rows]  # (n, 3), read only
+        bottom_above_rim, pile = self._pile_metrics(pos)
         on_tool, on_robot = self._candy_contacts()
         n_on_tool = int(np.count_nonzero(on_tool))
         n_scooped = 0
@@ -463,22 +467,47 @@ class ToolScoopEnv(PandaToolEnv):
                 moving = np.linalg.norm(candy_vel - tool_vel, axis=1) >= _RESTING_SPEED
                 scooped[idx[moving]] = False
             n_scooped = int(np.count_nonzero(scooped))
-        offset = pos[:, :2] - self._bowl_pos[:2]
-        outside = np.einsum("ij,ij->i", offset, offset) > (lay.rim_radius + lay.wall_thickness) ** 2
-        spilled = outside & (pos[:, 2] < self.rim_height)
         n = lay.candy_count
-        above = int(np.count_nonzero(bottom_above_rim > 0))
         return {
             "is_success": n_scooped > 0,
             "candies_scooped": n_scooped,
             "candies_on_tool": n_on_tool,
-            "candies_above_rim": above,
+            "candies_above_rim": pile[0],
             "candies_in_gripper": int(np.count_nonzero(on_robot)),
-            "candies_spilled": int(np.count_nonzero(spilled)),
-            "highest_candy_above_rim": float(bottom_above_rim.max()),
-            "mean_candy_offset": np.add.reduce(pos, axis=0) / n - self._bowl_pos,  # = mean
-            "_fractions": (above / n, n_on_tool / n, n_scooped / n),
+            "candies_spilled": pile[1],
+            "highest_candy_above_rim": pile[2],
+            "mean_candy_offset": pile[3],
+            "_fractions": (pile[0] / n, n_on_tool / n, n_scooped / n),
         }
+
+    def _pile_metrics(self, pos: np.ndarray) -> tuple[np.ndarray, tuple]:
+        """What the candies' positions ``pos`` (n, 3) [m] alone decide: each candy's bottom
+        height over the rim (n,) [m], and (candies above the rim, candies spilled, the highest
+        bottom over the rim [m], the mean candy offset from the bowl (3,) [m]).
+
+        Cached on the positions' bytes: while the pile rests (its candies asleep, most of an
+        episode) the positions do not change, and neither does anything computed from them.
+        """
+        key = pos.tobytes()
+        cached = self._pile_cache
+        if cached is not None and cached[0] == key:
+            return cached[1], cached[2]
+        lay = self.layout
+        rim = self.rim_height
+        bottom_above_rim = pos[:, 2] - (lay.candy_radius + rim)
+        offset = pos[:, :2] - self._bowl_pos[:2]
+        outside = np.einsum("ij,ij->i", offset, offset) > (lay.rim_radius + lay.wall_thickness) ** 2
+        spilled = outside & (pos[:, 2] < rim)
+        pile = (
+            int(np.count_nonzero(bottom_above_rim > 0)),
+            int(np.count_nonzero(spilled)),
+            float(bottom_above_rim.max()),
+            np.add.reduce(pos, axis=0) / lay.candy_count - self._bowl_pos,  # = mean
+        )
+        for shared in (bottom_above_rim, pile[3]):  # shared by every evaluation of this pile
+            shared.flags.writeable = False
+        self._pile_cache = (key, bottom_above_rim, pile)
+        return bottom_above_rim, pile
 
     def _get_info(self, evaluation: dict[str, Any]) -> dict[str, Any]:
         info = super()._get_info(evaluation)
@@ -486,16 +515,17 @@ class ToolScoopEnv(PandaToolEnv):
         info["mean_candy_offset"] = np.asarray(info["mean_candy_offset"]).copy()
         return info
 
-    def _task_obs(self) -> np.ndarray:
-        ev = self._evaluate()
+    def _task_obs_parts(self) -> list:
+        self._evaluate()  # fills the cache for this state
+        ev = self._eval_cache[1]  # read, not kept: no copy
         frac = ev["_fractions"]
-        return np.concatenate([self._bowl_pos, ev["mean_candy_offset"],
-                               [frac[0], frac[1], ev["highest_candy_above_rim"], frac[2]]])
+        return [self._bowl_pos, ev["mean_candy_offset"],
+                (frac[0], frac[1], ev["highest_candy_above_rim"], frac[2])]
 
     def _reward_terms(self, evaluation: dict[str, Any]) -> dict[str, float]:
         w = self.reward_weights
         kps = self._keypoints_world_array()  # every step: no dict, no copies
-        grasp, contact = kps[self._obs_kp[0]], kps[self._obs_kp[1]]
+        grasp, contact = kps[self._obs_kp[0]], kps[self._obs_kp[1]]  # rows: views
         to_grasp = self.data.site_xpos[self._tcp] - grasp
         to_bowl = contact[:2] - self._bowl_pos[:2]
         grasped = self._grasped()
