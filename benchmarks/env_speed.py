@@ -1,8 +1,8 @@
 """Env speed: step overhead over raw mj_step, model build time, skill rollout time.
 
 Prints, per registered env:
-  * env.step rate over the raw ``mj_step`` rate on the same model and frame_skip
-    (target: overhead <= 1.15x);
+  * env.step time over the time of one raw ``mj_step(model, data, frame_skip)`` call, the
+    physics of one control step on the same model (target: overhead <= 1.15x);
   * the build time of an env for a new tool: cold (its convex hulls not yet cached, CoACD runs)
     and warm (hulls cached; target <= 15 ms);
   * the wall time of one skill rollout (targets: pull <= 0.5 s, scoop and reach <= 1 s), and its
@@ -231,19 +231,22 @@ def main(argv: list[str] | None = None) -> None:
     )
     for env_id in [e for e in args.envs.split(",") if e]:
         step, raw, ratio = _step_overhead(env_id, args.steps)
-        nan = float("nan")  # a figure not measured (--builds 0, --rollouts 0)
-        cold, warm = _build_times(env_id, args.builds) if args.builds > 0 else (nan, nan)
-        roll, rate, over_physics = (_rollout_time(env_id, args.rollouts) if args.rollouts > 0
-                                    else (nan, nan, nan))
+        builds = rolls = ["-"] * 3  # not measured (--builds 0, --rollouts 0)
+        if args.builds > 0:
+            cold, warm = _build_times(env_id, args.builds)
+            builds = [f"{cold * 1e3:.1f}", f"{warm * 1e3:.1f}"]
+        if args.rollouts > 0:
+            roll, rate, over_physics = _rollout_time(env_id, args.rollouts)
+            rolls = [f"{roll:.2f}", f"{rate:.0%}", f"{over_physics:.2f}x"]
         print(
-            f"{env_id:14s} {step * 1e6:10.0f} {raw * 1e6:9.0f} {ratio:8.2f}x {cold * 1e3:16.1f} "
-            f"{warm * 1e3:16.1f} {roll:12.2f} {rate:8.0%} {over_physics:15.2f}x",
+            f"{env_id:14s} {step * 1e6:10.0f} {raw * 1e6:9.0f} {ratio:8.2f}x {builds[0]:>16s} "
+            f"{builds[1]:>16s} {rolls[0]:>12s} {rolls[1]:>8s} {rolls[2]:>16s}",
             flush=True,
         )
     print(
         "targets: overhead <= 1.15x; warm build <= 15 ms; rollout <= 0.5 s (pull), <= 1 s "
         "(others); rollout CPU <= 1.2x its mj_step CPU\n(step and raw: CPU time per control "
-        "step; rollout: median wall time; rollout/physics: CPU time over mj_step's CPU time)"
+        "step, raw = one mj_step(nstep=frame_skip) call; rollout: median wall time; rollout/physics: CPU time over mj_step's CPU time)"
     )
     env_ids = [e for e in args.envs.split(",") if e]
     if args.rebuilds > 0:
