@@ -246,7 +246,8 @@ def main(argv: list[str] | None = None) -> None:
     print(
         "targets: overhead <= 1.15x; warm build <= 15 ms; rollout <= 0.5 s (pull), <= 1 s "
         "(others); rollout CPU <= 1.2x its mj_step CPU\n(step and raw: CPU time per control "
-        "step, raw = one mj_step(nstep=frame_skip) call; rollout: median wall time; rollout/physics: CPU time over mj_step's CPU time)"
+        "step, raw = one mj_step(nstep=frame_skip) call; rollout: median wall time; "
+        "rollout/physics: CPU time over mj_step's CPU time)"
     )
     env_ids = [e for e in args.envs.split(",") if e]
     if args.rebuilds > 0:
