@@ -66,12 +66,14 @@ def _fit_config(task: str, which: str):
 def _classifier(task: str, model_path: str, config):
     from toolanalogy_envs import make_tool
     from toolanalogy_reasoner.classify.chamfer import ChamferClassifier
+    from toolanalogy_reasoner.classify.success_model import model_rule
     from toolanalogy_reasoner.discovery import read_model
 
     tool = make_tool(SOURCES[task])
     model = read_model(model_path, task=task)
-    # The model's own feature records (a suggester's feature need not be in the table).
-    clf = ChamferClassifier.from_model(model, tool, config=config)
+    # The model's own feature records (a suggester's feature need not be in the table), and
+    # its default decision rule, as select and bench use them.
+    clf = ChamferClassifier.from_model(model, tool, config=config, rule=model_rule(model))
     return tool, clf.features, clf
 
 
