@@ -221,7 +221,6 @@ class SpotToolEnv(ToolEnv):
     def _cache_ids(self) -> None:
         m = self.model
         self._geom_sets: dict[bytes, frozenset[int]] = {}
-        self._foot_of_geom: dict[int, int] | None = None
         self._base_qadr = m.jnt_qposadr[m.joint("freejoint").id]
         self._base_vadr = m.jnt_dofadr[m.joint("freejoint").id]
         self._leg_qadr, self._leg_vadr = _joint_addresses(m, LEG_JOINTS)
@@ -234,6 +233,7 @@ class SpotToolEnv(ToolEnv):
         self._body = m.body("body").id
         self._grasp_site = m.site(GRASP_SITE).id
         self.foot_geom_ids = np.array([m.geom(f).id for f in FEET])
+        self._foot_of_geom = {int(g): i for i, g in enumerate(self.foot_geom_ids)}  # id -> foot
         root = m.body("body").rootid
         self.robot_geom_ids = np.array([g for g in range(m.ngeom)
                                         if m.body_rootid[m.geom_bodyid[g]] == root])
@@ -447,8 +447,6 @@ class SpotToolEnv(ToolEnv):
         touching = [[False] * len(FEET) for _ in geom_sets]
         ncon = self.data.ncon
         if ncon:
-            if self._foot_of_geom is None:
-                self._foot_of_geom = {int(g): i for i, g in enumerate(self.foot_geom_ids)}
             foot_of = self._foot_of_geom
             members = [self._geom_set(geoms) for geoms in geom_sets]
             # A few dozen contacts: plain Python beats numpy's per-call overhead here.

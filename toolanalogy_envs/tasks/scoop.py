@@ -439,13 +439,15 @@ class ToolScoopEnv(PandaToolEnv):
 
     # ------------------------------------------------------------------ task API
     def _evaluate(self) -> dict[str, Any]:
-        # step() and the observation both ask for the evaluation of the same state.
+        return dict(self._current_evaluation())
+
+    def _current_evaluation(self) -> dict[str, Any]:
+        """The evaluation of this state, cached (read it, do not keep or change it): step()
+        and the observation both ask for it."""
         key = (self._episode, float(self.data.time), int(self.data.ncon))
-        if self._eval_cache is not None and self._eval_cache[0] == key:
-            return dict(self._eval_cache[1])
-        evaluation = self._compute_evaluation()
-        self._eval_cache = (key, evaluation)
-        return dict(evaluation)
+        if self._eval_cache is None or self._eval_cache[0] != key:
+            self._eval_cache = (key, self._compute_evaluation())
+        return self._eval_cache[1]
 
     def _compute_evaluation(self) -> dict[str, Any]:
         lay = self.layout
@@ -516,8 +518,7 @@ class ToolScoopEnv(PandaToolEnv):
         return info
 
     def _task_obs_parts(self) -> list:
-        self._evaluate()  # fills the cache for this state
-        ev = self._eval_cache[1]  # read, not kept: no copy
+        ev = self._current_evaluation()
         frac = ev["_fractions"]
         return [self._bowl_pos, ev["mean_candy_offset"],
                 (frac[0], frac[1], ev["highest_candy_above_rim"], frac[2])]
