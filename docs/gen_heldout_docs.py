@@ -38,6 +38,14 @@ ranges were fixed before any of them was simulated, from the task docstrings
 model. The library (`library_*.py`) and the zoo were in view while the method and the skills were
 developed; this set was not.
 
+**The validation split.** Where a setting has to be chosen on objects like these, it is chosen
+on the grammar's *validation split*: 30 more objects per task (`validation_<task>_<i>`, registry
+role `validation`), from the same grammar, plan and ranges, drawn with the seeds
+`(GRAMMAR_SEED, task, i, 1)` and their own shuffle of the plan. No validation object is a
+held-out one. Its labels come from simulation like the held-out set's
+(`toolanalogy gt --task <task> --set validation`), and `toolanalogy bench --set validation`
+runs the held-out protocol on it. Choose there, report on `--set heldout`.
+
 ## The generator
 
 `toolanalogy_envs.objects.heldout` is a seeded grammar of fused meshes, unlike the library (part

@@ -182,8 +182,15 @@ def test_the_held_out_set_gets_its_own_tables_and_refuses_library_objects(tmp_pa
     with pytest.raises(SweepError, match="not held-out objects of the pull task"):
         ground_truth("pull", seeds=1, objects=["walking_cane"], role="heldout",
                      store=tmp_path / "s.sqlite", progress=False)
-    with pytest.raises(SweepError, match="unknown object set 'zoo'; valid: library, heldout"):
+    with pytest.raises(SweepError,
+                       match="unknown object set 'zoo'; valid: library, heldout, validation"):
         task_objects("pull", "zoo")
+    val = task_objects("pull", "validation")
+    assert len(val) == 30 and not set(val) & set(names)
+    gt = ground_truth("pull", seeds=1, objects=val[:1], store=tmp_path / "s.sqlite",
+                      executor=SerialExecutor(), progress=False, rollout_fn=_half_the_seeds,
+                      code_version="test-heldout", role="validation")
+    assert save_ground_truth(gt, tmp_path)[0].name == "validation_pull.json"
 
 
 def test_the_cli_labels_a_held_out_object_from_its_simulated_rollout(tmp_path, capsys):

@@ -23,6 +23,7 @@ from toolanalogy_envs.objects.heldout import (
     N_PER_TASK,
     PLAN,
     STOCKS,
+    VALIDATION,
     heldout_specs,
     object_rng,
 )
@@ -82,6 +83,44 @@ def test_no_held_out_mesh_is_a_zoo_library_or_source_mesh(tools):
 def test_held_out_objects_are_single_fused_meshes_without_parts(tools):
     for tool in tools.values():
         assert tool.primitives is None and tool.assembly is None and not tool.parts
+
+
+# ----------------------------------------------------------------------------- the validation split
+def test_the_held_out_seeds_are_the_original_three_numbers():
+    """The split's code 0 adds a trailing zero, which leaves a seed sequence as it was: the
+    held-out objects are the ones simulated and reported before the split existed."""
+    np.testing.assert_array_equal(object_rng("reach", 17).random(5),
+                                  np.random.default_rng([GRAMMAR_SEED, 3, 17]).random(5))
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_the_validation_split_is_the_same_plan_drawn_with_other_seeds(task):
+    names = te.tool_names(task=task, role="validation")
+    assert names == [f"validation_{task}_{i:02d}" for i in range(N_PER_TASK)]
+    val, held = heldout_specs(task, "validation"), heldout_specs(task)
+    assert sorted(s.design for s in val) == sorted(PLAN[task])
+    assert [s.design for s in val] != [s.design for s in held]  # its own shuffle
+    assert all(s.split == "validation" and VALIDATION[s.name] is s for s in val)
+    assert not np.array_equal(object_rng(task, 0, "validation").random(4),
+                              object_rng(task, 0).random(4))
+    assert all(v.params != h.params for v, h in zip(val, held, strict=True))
+
+
+def test_validation_objects_are_new_meshes_and_say_which_set_they_are(tools):
+    names = te.tool_names(task="scoop", role="validation")
+    built = {n: te.make_tool(n) for n in names}
+    held = {mesh_digest(t.mesh) for t in tools.values()}
+    mine = {mesh_digest(t.mesh) for t in built.values()}
+    assert len(mine) == len(built) and not mine & held
+    assert all(t.metadata["set"] == "validation" for t in built.values())
+    assert all(t.metadata["set"] == "heldout" for t in tools.values())
+
+
+def test_an_unknown_split_is_refused_with_the_valid_ones():
+    with pytest.raises(ValueError, match="unknown split 'test'; valid: heldout, validation"):
+        heldout_specs("pull", "test")
+    with pytest.raises(ValueError, match="unknown split"):
+        object_rng("pull", 0, "test")
 
 
 # ----------------------------------------------------------------------------- each object

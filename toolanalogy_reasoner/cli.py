@@ -27,7 +27,7 @@ __all__ = ["main"]
 #: ``--set`` choices of ``gt`` and ``bench``: the keys of
 #: :data:`toolanalogy_reasoner.ground_truth.OBJECT_SETS`, spelled here so the parser needs no
 #: import (a test checks that the two agree).
-OBJECT_SET_NAMES = ("library", "heldout")
+OBJECT_SET_NAMES = ("library", "heldout", "validation")
 
 
 def _cmd_rollout(args: argparse.Namespace) -> int:
@@ -328,7 +328,7 @@ def _add_tools(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--role",
         default=None,
-        choices=["source", "variant", "library", "zoo", "heldout"],
+        choices=["source", "variant", "library", "zoo", "heldout", "validation"],
         help="only tools of this role",
     )
 
@@ -342,8 +342,9 @@ def _add_gt(sub: argparse._SubParsersAction) -> None:
         "through the task's skill on N seeds with the resumable sweep runner, print each "
         "object's success rate and label (suitable at >= 50%), and save "
         "DIR/gt_<task>.json and DIR/gt_<task>.md (with --set heldout: the held-out set's "
-        "objects, saved as DIR/heldout_<task>.json and .md). Finished rollouts are kept in a "
-        "SQLite store, so an interrupted run resumes and a rerun only runs what is missing.",
+        "objects, saved as DIR/heldout_<task>.json and .md; --set validation likewise). "
+        "Finished rollouts are kept in a SQLite store, so an interrupted run resumes and a "
+        "rerun only runs what is missing.",
     )
     p.add_argument("--task", required=True, help=_TASK_HELP)
     p.add_argument("--seeds", type=int, default=10, help="number of seeds (default 10)")
@@ -353,8 +354,8 @@ def _add_gt(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--objects", nargs="+", default=None, metavar="NAME",
                    help="only these objects of the set (default: all of the task)")
     p.add_argument("--set", default="library", choices=OBJECT_SET_NAMES,
-                   help="which objects: the library (default) or the held-out set generated "
-                   "by toolanalogy_envs.objects.heldout")
+                   help="which objects: the library (default), the held-out set generated "
+                   "by toolanalogy_envs.objects.heldout, or that grammar's validation split")
     _add_sweep_options(p)
 
 
@@ -519,8 +520,9 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
                    help="Ours with exact depth, the simulator's object mask and the privileged "
                    "weighing (default realistic sensing, docs/sensing.md)")
     p.add_argument("--set", default="library", choices=OBJECT_SET_NAMES,
-                   help="the candidates: the library objects (default, the paper's Table 1) or "
-                   "the held-out set (docs/heldout.md; nothing was tuned on it)")
+                   help="the candidates: the library objects (default, the paper's Table 1), "
+                   "the held-out set (docs/heldout.md; nothing was tuned on it) or its "
+                   "validation split (other seeds of the same grammar: choose settings there)")
     p.add_argument("--recompute-assessments", action="store_true",
                    help="redo every observation and fit of Ours (default: replay those the "
                    "store kept from a run with the same code, model, object and seed, so a "

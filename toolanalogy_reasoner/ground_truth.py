@@ -56,7 +56,8 @@ SUITABLE_THRESHOLD = 0.5  # success rate at or above which an object is "suitabl
 MIN_PER_LABEL = 2  # each task must end with at least this many objects of each label
 DEFAULT_STORE = pathlib.Path.home() / ".cache" / "toolanalogy" / "sweeps.sqlite"
 #: Object sets with ground truth: registry role -> (file prefix, words for the tables).
-OBJECT_SETS = {"library": ("gt", "library objects"), "heldout": ("heldout", "held-out objects")}
+OBJECT_SETS = {"library": ("gt", "library objects"), "heldout": ("heldout", "held-out objects"),
+               "validation": ("validation", "validation objects")}
 
 
 def label_for(success_rate: float, threshold: float = SUITABLE_THRESHOLD) -> str:
@@ -298,7 +299,8 @@ def ground_truth(
         rollout_fn: Rollout function (default ``toolanalogy_envs.rollout``); for tests.
         code_version: Store code version; default: the sweep runner's (the task's
             :func:`~toolanalogy_reasoner.sweeps.task_code_version` for the real rollout).
-        role: The object set: ``"library"`` or ``"heldout"`` (see :data:`OBJECT_SETS`).
+        role: The object set: ``"library"``, ``"heldout"`` or ``"validation"`` (see
+            :data:`OBJECT_SETS`).
 
     Returns:
         The :class:`GroundTruth` of the task, with how many rollouts ran and were skipped.

@@ -54,6 +54,13 @@ docstrings and physics, not from any run:
 Which index gets which near-miss is a fixed plan (:data:`PLAN`), shuffled once with
 :data:`GRAMMAR_SEED`. The labels come only from simulation (``toolanalogy gt --set heldout``).
 
+**The validation split** (:data:`VALIDATION`, ``validation_<task>_<index>``, registry role
+``"validation"``) is 30 more objects per task from the same grammar, plan and ranges, drawn with
+other seeds (``(GRAMMAR_SEED, task, index, 1)``, and its own shuffle of the plan). It exists so
+that a setting of the reasoner can be chosen on objects made like the held-out set's without
+looking at the held-out set: tune on ``--set validation``, report on ``--set heldout``. Its
+labels come from simulation too (``toolanalogy gt --set validation``).
+
 Keypoints are placed by the grammar where a person would click them: ``grasp`` on the shaft,
 handle or grip a few centimetres from the butt (on its axis or its top face), ``contact`` on
 the part that does the work (a hook's inner face, a crook's inner apex, a bowl's tip or
@@ -88,7 +95,9 @@ __all__ = [
     "HELDOUT",
     "N_PER_TASK",
     "PLAN",
+    "SPLITS",
     "STOCKS",
+    "VALIDATION",
     "HeldoutSpec",
     "Stock",
     "heldout_specs",
@@ -98,6 +107,9 @@ __all__ = [
 GRAMMAR_SEED = 2_026_1014  # the grammar's own seed: changing it makes a different set
 N_PER_TASK = 30
 _TASK_CODES = {"pull": 1, "scoop": 2, "reach": 3}
+#: The grammar's splits, each its own seeds: name -> its code in the seeds (0 keeps the
+#: held-out set's original seeds ``(GRAMMAR_SEED, task, index)``).
+SPLITS = {"heldout": 0, "validation": 1}
 _X = np.array([1.0, 0.0, 0.0])
 
 #: Per task: the design of each of its 30 objects, before the shuffle: "nominal" or the
@@ -784,16 +796,17 @@ def _to_tool(name: str, built: Built, file: Mapping[str, Any], rng: np.random.Ge
 # ============================================================================ the set
 @dataclasses.dataclass(frozen=True)
 class HeldoutSpec:
-    """One held-out object.
+    """One object of the grammar: of the held-out set, or of its validation split.
 
     Attributes:
-        name: Registry name, ``heldout_<task>_<index>``.
+        name: Registry name, ``<split>_<task>_<index>`` (``heldout_pull_03``).
         task: ``"pull"``, ``"scoop"`` or ``"reach"``.
         index: Its index in the task's set (0..29).
         design: ``"nominal"`` or the near-miss it was drawn as (see :data:`PLAN`); what the
             grammar aimed at, never a label.
         params: Everything the grammar drew for its shape and material.
         file: How its file arrives (scan, units, up axis, origin).
+        split: ``"heldout"`` or ``"validation"`` (a key of :data:`SPLITS`).
     """
 
     name: str
@@ -802,6 +815,7 @@ class HeldoutSpec:
     design: str
     params: Mapping[str, Any]
     file: Mapping[str, Any]
+    split: str = "heldout"
 
     @property
     def description(self) -> str:
@@ -825,12 +839,12 @@ class HeldoutSpec:
 
     def build(self) -> Tool:
         """The Tool: the grammar is replayed from the object's own Generator."""
-        rng = object_rng(self.task, self.index)
+        rng = object_rng(self.task, self.index, self.split)
         params, file = _DRAW[self.task](rng, self.design), _draw_file(rng, self.task)
         colour = _colour(rng, STOCKS[params["stock"]])
         built = _BUILD[self.task](params)
         appearance = Appearance(colour, {}, f"{STOCKS[params['stock']].name}, drawn colour")
-        meta = {"task": self.task, "set": "heldout", "grammar_seed": GRAMMAR_SEED,
+        meta = {"task": self.task, "set": self.split, "grammar_seed": GRAMMAR_SEED,
                 "design": {"kind": params["kind"], "near_miss": self.design},
                 "material": STOCKS[params["stock"]].name, "hollow": built.hollow,
                 "ground_truth": built.features, "appearance": appearance.to_json(),
@@ -844,41 +858,57 @@ _BUILD: dict[str, Callable[[Mapping[str, Any]], Built]] = {
     "pull": _build_pull, "scoop": _build_scoop, "reach": _build_reach}
 
 
-def object_rng(task: str, index: int) -> np.random.Generator:
-    """The one Generator every draw of object ``index`` of ``task`` comes from."""
-    return np.random.default_rng([GRAMMAR_SEED, _TASK_CODES[task], int(index)])
+def object_rng(task: str, index: int, split: str = "heldout") -> np.random.Generator:
+    """The one Generator every draw of object ``index`` of ``task`` comes from, in ``split``."""
+    return np.random.default_rng([GRAMMAR_SEED, _TASK_CODES[task], int(index),
+                                  _split_code(split)])
+
+
+def _split_code(split: str) -> int:
+    if split not in SPLITS:
+        raise ValueError(f"unknown split {split!r}; valid: {', '.join(SPLITS)}")
+    return SPLITS[split]
 
 
 @functools.cache
-def _designs(task: str) -> tuple[str, ...]:
-    order = np.random.default_rng([GRAMMAR_SEED, _TASK_CODES[task]]).permutation(N_PER_TASK)
+def _designs(task: str, split: str = "heldout") -> tuple[str, ...]:
+    # A trailing 0 leaves a seed sequence unchanged, so the held-out shuffle keeps its seeds;
+    # the validation split's (..., 0, 0, 1) is no object's seed (theirs have four entries).
+    code = _split_code(split)
+    entropy = [GRAMMAR_SEED, _TASK_CODES[task]] + ([0, 0, code] if code else [])
+    order = np.random.default_rng(entropy).permutation(N_PER_TASK)
     return tuple(PLAN[task][i] for i in order)
 
 
-def _make_specs() -> dict[str, HeldoutSpec]:
+def _make_specs(split: str = "heldout") -> dict[str, HeldoutSpec]:
     specs = {}
     for task in _TASK_CODES:
-        for index, design in enumerate(_designs(task)):
-            rng = object_rng(task, index)
+        for index, design in enumerate(_designs(task, split)):
+            rng = object_rng(task, index, split)
             params, file = _DRAW[task](rng, design), _draw_file(rng, task)
-            name = f"heldout_{task}_{index:02d}"
-            specs[name] = HeldoutSpec(name, task, index, design, params, file)
+            name = f"{split}_{task}_{index:02d}"
+            specs[name] = HeldoutSpec(name, task, index, design, params, file, split)
     return specs
 
 
 #: Every held-out object by name.
 HELDOUT: dict[str, HeldoutSpec] = _make_specs()
+#: Every object of the validation split by name (same grammar, other seeds; tune on these).
+VALIDATION: dict[str, HeldoutSpec] = _make_specs("validation")
 
 
-def heldout_specs(task: str | None = None) -> list[HeldoutSpec]:
-    """The held-out objects, optionally one task's, in index order."""
-    return [s for s in HELDOUT.values() if task is None or s.task == task]
+def heldout_specs(task: str | None = None, split: str = "heldout") -> list[HeldoutSpec]:
+    """The held-out objects (or the validation split's), optionally one task's, in index
+    order."""
+    _split_code(split)  # raises on an unknown split
+    specs = VALIDATION if split == "validation" else HELDOUT
+    return [s for s in specs.values() if task is None or s.task == task]
 
 
 def _register(spec: HeldoutSpec) -> None:
-    register_tool(spec.name, tasks=(spec.task,), role="heldout",
+    register_tool(spec.name, tasks=(spec.task,), role=spec.split,
                   description=spec.description)(spec.build)
 
 
-for _spec in HELDOUT.values():
+for _spec in (*HELDOUT.values(), *VALIDATION.values()):
     _register(_spec)

@@ -48,8 +48,9 @@ class ToolEntry:
         tasks: Tasks the object is meant for (``"pull"``, ``"scoop"``, ``"reach"``).
         role: ``"source"`` (a task's source tool), ``"variant"`` (a test counterfactual),
             ``"library"`` (an everyday candidate object), ``"zoo"`` (a real-style mesh the
-            skills were not written for) or ``"heldout"`` (the held-out set's generated
-            objects, :mod:`toolanalogy_envs.objects.heldout`).
+            skills were not written for), ``"heldout"`` (the held-out set's generated
+            objects, :mod:`toolanalogy_envs.objects.heldout`) or ``"validation"`` (the same
+            grammar's validation split, for choosing settings).
         description: One line for humans.
     """
 
@@ -62,9 +63,9 @@ class ToolEntry:
 
 _REGISTRY: dict[str, ToolEntry] = {}
 #: What a registered tool is for: a task's source tool, a test counterfactual of it, an
-#: everyday library object, a real-style zoo mesh (toolanalogy_envs.objects.zoo), or a
-#: held-out object (toolanalogy_envs.objects.heldout).
-ROLES = ("source", "variant", "library", "zoo", "heldout")
+#: everyday library object, a real-style zoo mesh (toolanalogy_envs.objects.zoo), a
+#: held-out object (toolanalogy_envs.objects.heldout), or one of its validation split.
+ROLES = ("source", "variant", "library", "zoo", "heldout", "validation")
 
 
 def register_tool(name: str, *, tasks: tuple[str, ...], role: str, description: str = ""):

@@ -89,9 +89,10 @@ class BenchConfig:
         ideal_sensing: Ours sees exact depth, the simulator's object mask and weighs with the
             privileged weighing (the behaviour before realistic sensing); default realistic
             sensing (:mod:`~toolanalogy_reasoner.perception.sensors`).
-        object_set: The candidates: ``"library"`` (the library objects, the paper's Table 1)
-            or ``"heldout"`` (the held-out set of ``toolanalogy_envs.objects.heldout``, 30
-            objects per task, nothing tuned on them); a key of
+        object_set: The candidates: ``"library"`` (the library objects, the paper's Table 1),
+            ``"heldout"`` (the held-out set of ``toolanalogy_envs.objects.heldout``, 30
+            objects per task, nothing tuned on them) or ``"validation"`` (30 more of the same
+            grammar, other seeds: where settings may be chosen); a key of
             :data:`~toolanalogy_reasoner.ground_truth.OBJECT_SETS`.
         reuse_assessments: Keep Ours' finished assessments in the store's assessment table
             and replay them where the code, the model, the object and the seed are the same
