@@ -241,6 +241,26 @@ def test_the_cached_evaluation_equals_a_fresh_one_at_every_step():
     env.close()
 
 
+def test_a_state_set_without_time_passing_is_evaluated_anew():
+    """A candy moved along the table with mj_forward at the same sim time and the same contact
+    count (as skills and users move bodies) changes the evaluation; a cache keyed on the time
+    and the contact count alone would repeat the old one."""
+    env = ToolScoopEnv(start="tool_in_hand")
+    env.reset(seed=4)
+    env.step(np.zeros(7))
+    _place_candy(env, 0, env.bowl_position + np.array((0.0, 0.3, 0.005)))  # out on the table
+    first = env.evaluate()
+    time, ncon = env.data.time, env.data.ncon
+    _place_candy(env, 0, env.bowl_position + np.array((0.05, 0.3, 0.005)))  # 5 cm along it
+    assert (env.data.time, env.data.ncon) == (time, ncon)  # what the old key saw: no change
+    moved = env.evaluate()
+    shift = moved["mean_candy_offset"] - first["mean_candy_offset"]
+    np.testing.assert_allclose(shift, (0.05 / env.layout.candy_count, 0.0, 0.0), atol=1e-9)
+    env._pile_cache = env._eval_cache = None
+    assert _same_evaluation(moved, env.evaluate())
+    env.close()
+
+
 # ---------------------------------------------------------------------- the grasp direction
 def test_fingers_close_across_a_cup_rim_and_hold_it_through_the_lift():
     """At a rim keypoint grasp->contact runs along the rim; the fingers must close across the

@@ -443,8 +443,14 @@ class ToolScoopEnv(PandaToolEnv):
 
     def _current_evaluation(self) -> dict[str, Any]:
         """The evaluation of this state, cached (read it, do not keep or change it): step()
-        and the observation both ask for it."""
-        key = (self._episode, float(self.data.time), int(self.data.ncon))
+        and the observation both ask for it.
+
+        Keyed on the state it is computed from (positions, velocities, the contact count), not
+        on the sim time alone: a skill or a user may move bodies and call ``mj_forward``
+        without time passing, and must then get the new state's evaluation.
+        """
+        d = self.data
+        key = (self._episode, float(d.time), int(d.ncon), d.qpos.tobytes(), d.qvel.tobytes())
         if self._eval_cache is None or self._eval_cache[0] != key:
             self._eval_cache = (key, self._compute_evaluation())
         return self._eval_cache[1]
