@@ -196,6 +196,36 @@ def test_inertia_scales_with_mass_and_matches_a_solid_rod():
     np.testing.assert_allclose(heavier, 2 * inertia)
 
 
+def test_a_tool_seen_before_reads_its_inertia_and_hull_back_exactly(hull_cache, monkeypatch):
+    """A warm env build reads what it derives from the geometry (mass properties, the mesh's
+    convex hull) from the cache: the same values bit for bit, for any mass; a mesh that differs
+    in the 9th decimal (below the hull cache's rounding) gets its own entries."""
+    import toolanalogy_envs.tool as tool_module
+
+    first = Tool.from_trimesh(_hook_mesh(), mass=0.3, keypoints=KEYPOINTS)
+    com, inertia = first.inertia()
+    hull = first.hull_vertices()
+    np.testing.assert_array_equal(hull, first.mesh.convex_hull.vertices)
+    assert len(list(hull_cache.glob("inertia-*.npz"))) == len(list(hull_cache.glob("hull-*.npz")))
+    assert len(list(hull_cache.glob("hull-*.npz"))) == 1
+
+    def recompute(*_args, **_kwargs):
+        raise AssertionError("recomputed although the cache holds this geometry")
+
+    monkeypatch.setattr(tool_module, "_unit_inertia", recompute)
+    monkeypatch.setattr(trimesh.Trimesh, "convex_hull", property(recompute))
+    again = Tool.from_trimesh(_hook_mesh(), mass=0.6, keypoints=KEYPOINTS)
+    com2, inertia2 = again.inertia()
+    np.testing.assert_array_equal(com2, com)
+    np.testing.assert_array_equal(inertia2, 2 * inertia)
+    np.testing.assert_array_equal(again.hull_vertices(), hull)
+    moved = _hook_mesh()
+    moved.vertices[0] += 1e-9  # the same hull-cache key (rounded to 1e-7), another geometry
+    other = Tool.from_trimesh(moved, mass=0.3, keypoints=KEYPOINTS)
+    with pytest.raises(AssertionError, match="recomputed"):
+        other.hull_vertices()
+
+
 def test_primitive_parts_collide_as_primitives_and_keypoints_follow_edits():
     shaft = Part("shaft", Cylinder(radius=0.0125, length=0.4))
     blade = Part("blade", Box((0.2, 0.05, 0.02)), parent="shaft", anchor=(1, 0, 0), rpy=(0, 0, 1.6))

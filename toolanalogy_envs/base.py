@@ -209,7 +209,7 @@ class ToolEnv(gym.Env, EzPickle):
         )
         self.is_tool_geom = np.zeros(self.model.ngeom, dtype=bool)  # lookup table by geom id
         self.is_tool_geom[self.tool_geom_ids] = True
-        self._hull_xy = np.asarray(self.tool.mesh.convex_hull.vertices)[:, :2]  # footprint
+        self._hull_xy = self.tool.hull_vertices()[:, :2]  # footprint
         self._kp_names = tuple(self.tool.keypoints)
         self._kp_local = np.array([self.tool.keypoints[k] for k in self._kp_names])  # (k, 3)
         # Rows of the grasp and contact keypoints in _keypoints_world_array (Python ints).

@@ -11,7 +11,10 @@ under the SHA-256 of all of them and reused by every later build.
 
 The cache folder is ``$TOOLANALOGY_CACHE_DIR/hulls`` when that variable is set, else
 ``~/.cache/toolanalogy/hulls``. Entries are written atomically (temp file + rename), so
-concurrent workers never read a half-written file.
+concurrent workers never read a half-written file. The same folder keeps what an env build
+derives from a tool's geometry (:func:`cached_arrays`: the mesh's convex hull, the collision
+geometry's mass properties), keyed on the exact bytes they are computed from, so a warm build
+of a tool seen before reads them back instead of recomputing them.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ import importlib.metadata
 import os
 import pathlib
 import tempfile
+from collections.abc import Callable, Mapping
 
 import numpy as np
 import trimesh
@@ -34,7 +38,9 @@ __all__ = [
     "DecompositionSettings",
     "cache_dir",
     "cache_key",
+    "cached_arrays",
     "collision_input",
+    "exact_digest",
     "convex_hulls",
     "mesh_digest",
 ]
@@ -223,12 +229,55 @@ def _run_coacd(mesh: trimesh.Trimesh, settings: DecompositionSettings) -> list[n
 
 
 def _atomic_save(path: pathlib.Path, hulls: list[np.ndarray]) -> None:
-    arrays = {f"h{i}": h for i, h in enumerate(hulls)}
+    _atomic_savez(path, {"n": np.asarray(len(hulls)), **{f"h{i}": h for i, h in enumerate(hulls)}})
+
+
+def _atomic_savez(path: pathlib.Path, arrays: Mapping[str, np.ndarray]) -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp.npz")
     os.close(fd)
     try:
-        np.savez(tmp, n=len(hulls), **arrays)
+        np.savez(tmp, **arrays)
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
+
+
+def exact_digest(*parts: np.ndarray | str) -> str:
+    """SHA-256 of arrays (their dtype, shape and exact bytes) and strings, in order: a key for
+    data computed from them, which must not be shared by inputs that differ in any bit."""
+    h = hashlib.sha256()
+    for part in parts:
+        if isinstance(part, str):
+            h.update(b"s" + part.encode())
+        else:
+            arr = np.ascontiguousarray(part)
+            h.update(f"a{arr.dtype.str}{arr.shape}".encode())
+            h.update(arr.tobytes())
+    return h.hexdigest()
+
+
+def cached_arrays(kind: str, key: str,
+                  compute: Callable[[], Mapping[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    """Named arrays derived from a tool's geometry, from the cache folder or from ``compute``.
+
+    Args:
+        kind: What they are (``"hull"``, ``"inertia"``; a file-name prefix).
+        key: :func:`exact_digest` of everything they are computed from (and a version tag
+            of how: change it when the computation changes).
+        compute: Makes the arrays on a miss (they are then stored). Its errors propagate and
+            nothing is stored.
+
+    Returns:
+        ``{name: array}``, the stored values exactly as computed.
+    """
+    path = cache_dir() / f"{kind}-{key}.npz"
+    if path.exists():
+        try:
+            with np.load(path) as data:
+                return {name: data[name] for name in data.files}
+        except (OSError, ValueError, KeyError):
+            path.unlink(missing_ok=True)  # a corrupt entry is recomputed below
+    arrays = {name: np.asarray(value) for name, value in compute().items()}
+    _atomic_savez(path, arrays)
+    return arrays

@@ -27,7 +27,13 @@ import numpy as np
 import trimesh
 
 from toolanalogy_envs.assembly import Assembly, CollisionShape
-from toolanalogy_envs.collision import DecompositionSettings, convex_hulls, mesh_digest
+from toolanalogy_envs.collision import (
+    DecompositionSettings,
+    cached_arrays,
+    convex_hulls,
+    exact_digest,
+    mesh_digest,
+)
 from toolanalogy_envs.errors import ToolError
 
 __all__ = ["REQUIRED_KEYPOINTS", "Tool"]
@@ -234,7 +240,7 @@ class Tool:
     def with_mass(self, kg: float) -> Tool:
         """The same tool with another total mass [kg] (geometry caches are shared)."""
         tool = dataclasses.replace(self, mass=_check_mass(kg))
-        for key in ("_collision", "_unit_inertia"):
+        for key in ("_collision", "_unit_inertia", "_hull_vertices"):
             if key in self.__dict__:
                 tool.__dict__[key] = self.__dict__[key]
         return tool
@@ -285,26 +291,37 @@ class Tool:
 
         Computed from the collision geometry at uniform density and scaled to :attr:`mass`, so a
         hollow object (hollow in its collision hulls) gets a hollow object's inertia and a mesh
-        that is not watertight still gets a well-defined one.
+        that is not watertight still gets a well-defined one. The unit-mass values are kept in
+        the disk cache under the collision shapes' exact bytes (:func:`cached_arrays`).
         """
         cached = self.__dict__.get("_unit_inertia")
         if cached is None:
-            solids = [s.to_trimesh() for s in self.collision_shapes()]
-            volumes = np.array([abs(s.volume) for s in solids])
-            total = volumes.sum()
-            if total <= 0:
-                raise ToolError(f"tool {self.name!r} has no collision volume")
-            com = sum(v * s.center_mass for v, s in zip(volumes, solids, strict=True)) / total
-            tensor = np.zeros((3, 3))
-            for volume, solid in zip(volumes, solids, strict=True):
-                # Inertia per unit mass about the solid's own centre, shifted to the common com.
-                local = solid.moment_inertia / max(solid.mass, 1e-12)
-                r = solid.center_mass - com
-                tensor += (volume / total) * (local + (r @ r) * np.eye(3) - np.outer(r, r))
-            cached = (com, tensor)
+            shapes = self.collision_shapes()
+            key = exact_digest(_INERTIA_VERSION, *(
+                part for shape in shapes for part in (
+                    json.dumps([shape.kind, shape.size, shape.pos, shape.quat]),
+                    np.empty(0) if shape.vertices is None
+                    else np.asarray(shape.vertices, dtype=np.float64))))
+            arrays = cached_arrays("inertia", key, lambda: _unit_inertia(self.name, shapes))
+            cached = (arrays["com"], arrays["tensor"])
             self.__dict__["_unit_inertia"] = cached
         com, unit = cached
         return com.copy(), unit * self.mass
+
+    def hull_vertices(self) -> np.ndarray:
+        """Vertices (n, 3) [m] of the convex hull of :attr:`mesh`, tool frame (read only).
+
+        Kept in the disk cache under the mesh's exact bytes (:func:`cached_arrays`)."""
+        cached = self.__dict__.get("_hull_vertices")
+        if cached is None:
+            mesh = self.mesh
+            key = exact_digest(_HULL_VERSION, np.asarray(mesh.vertices, dtype=np.float64),
+                               np.asarray(mesh.faces, dtype=np.int64))
+            cached = cached_arrays("hull", key, lambda: {
+                "vertices": np.asarray(mesh.convex_hull.vertices, dtype=np.float64)})["vertices"]
+            cached.flags.writeable = False
+            self.__dict__["_hull_vertices"] = cached
+        return cached
 
     def rest_height(self) -> float:
         """Height [m] of the tool-frame origin above a surface the tool rests on (= -min z)."""
@@ -561,3 +578,25 @@ def _transformed(mesh: trimesh.Trimesh, matrix: np.ndarray) -> trimesh.Trimesh:
     if not np.array_equal(matrix, np.eye(3)):
         vertices = vertices @ matrix.T
     return trimesh.Trimesh(vertices.copy(), np.asarray(mesh.faces).copy(), process=False)
+
+
+_INERTIA_VERSION = "unit-inertia-v1"  # change when _unit_inertia computes otherwise
+_HULL_VERSION = "trimesh-hull-v1"  # change when hull_vertices computes otherwise
+
+
+def _unit_inertia(name: str, shapes: Sequence[CollisionShape]) -> dict[str, np.ndarray]:
+    """Centre of mass (3,) [m] and inertia per unit mass about it (3, 3) [m^2] of convex
+    shapes of uniform density."""
+    solids = [s.to_trimesh() for s in shapes]
+    volumes = np.array([abs(s.volume) for s in solids])
+    total = volumes.sum()
+    if total <= 0:
+        raise ToolError(f"tool {name!r} has no collision volume")
+    com = sum(v * s.center_mass for v, s in zip(volumes, solids, strict=True)) / total
+    tensor = np.zeros((3, 3))
+    for volume, solid in zip(volumes, solids, strict=True):
+        # Inertia per unit mass about the solid's own centre, shifted to the common com.
+        local = solid.moment_inertia / max(solid.mass, 1e-12)
+        r = solid.center_mass - com
+        tensor += (volume / total) * (local + (r @ r) * np.eye(3) - np.outer(r, r))
+    return {"com": com, "tensor": tensor}

@@ -528,8 +528,8 @@ class ToolReachEnv(SpotToolEnv):
 
 
 def _hull_points(tool) -> np.ndarray:
-    """Vertices (n, 3) [m] of the tool mesh's convex hull, in the tool frame."""
-    return np.asarray(tool.mesh.convex_hull.vertices, dtype=float)
+    """Vertices (n, 3) [m] of the tool mesh's convex hull, in the tool frame (read only)."""
+    return tool.hull_vertices()
 
 
 def _look_at_xyaxes(eye: tuple[float, float, float], target: tuple[float, float, float]) -> list:

@@ -303,7 +303,7 @@ class ToolScoopEnv(PandaToolEnv):
         # leave the tool there at its nominal rest pose, clear of the bowl, so that no tool
         # (however long) overlaps the pile and keeps it awake.
         lay = self.layout
-        hull = np.asarray(self.tool.mesh.convex_hull.vertices)
+        hull = self.tool.hull_vertices()
         c, s = np.cos(lay.tool_yaw), np.sin(lay.tool_yaw)
         near_x = float(np.min(hull[:, 0] * c - hull[:, 1] * s))
         grasp = self.tool.keypoints["grasp"]
