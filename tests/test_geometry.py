@@ -218,6 +218,28 @@ def test_yaw_only_icp_aligns_a_partial_table_top_view():
     np.testing.assert_allclose(result.transform[2, :3], [0.0, 0.0, 1.0], atol=1e-12)
 
 
+@pytest.mark.parametrize("metric", ["plane", "point"])
+def test_an_unscored_last_update_leaves_the_result_as_one_iteration_fewer_scored(metric):
+    """Without ``evaluate_final`` ICP returns the best of the poses it scored: with a cap of k
+    iterations that is the same pose and cost as a cap of k - 1 with the last update scored
+    (the k-th update is never made, since nothing would score it)."""
+    mesh = _l_shape()
+    placed = mesh.copy()
+    placed.apply_transform(_pose(0.4, (0.05, -0.02, 0.0)))
+    cam = np.array([1.2, -0.8, 1.0])
+    observed = synthetic_view(placed, cam, 300, np.random.default_rng(4), noise=0.001)
+    model, nrm = sample_surface(mesh, 600, np.random.default_rng(5))
+    start = _pose(0.25, (0.0, 0.0, 0.0))
+    kwargs = dict(mode="se2z", metric=metric, source_normals=nrm, camera=cam, trim=1.0,
+                  tolerance=0.0)
+    for k in (1, 2, 4):
+        lazy = icp(model, observed, start, max_iterations=k, evaluate_final=False, **kwargs)
+        scored = icp(model, observed, start, max_iterations=max(k - 1, 1),
+                     evaluate_final=k > 1, **kwargs)
+        np.testing.assert_array_equal(lazy.transform, scored.transform)
+        assert lazy.chamfer == scored.chamfer and lazy.iterations == k
+
+
 def test_pca_candidates_cover_the_sign_ambiguity():
     mesh = _l_shape()
     src, _ = sample_surface(mesh, 800, np.random.default_rng(12))

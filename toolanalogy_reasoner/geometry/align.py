@@ -261,17 +261,23 @@ def icp(
     previous = np.inf
     converged = False
     iterations = 0
-    for _ in range(max(1, int(max_iterations))):
+    cap = max(1, int(max_iterations))
+    for it in range(cap):
         iterations += 1
+        # The last update is only used when it is scored (evaluate_final): otherwise neither
+        # it nor the pairs it is solved from are made.
+        updates = evaluate_final or it + 1 < cap
         residual, p, q, w, idx = _pairs(transform, src, tgt, s_tree, t_tree, trim,
                                         target_to_source, source_to_target, normals, cam,
-                                        reverse_points, surfel_radius)
+                                        reverse_points, surfel_radius, assemble=updates)
         if residual < best_residual:
             best_residual, best_transform = residual, transform
         if previous - residual < tolerance:
             converged = True
             break
         previous = residual
+        if not updates:
+            break
         if metric == "plane":
             assert normals is not None  # checked above
             transform = _plane_step(transform, p, normals[idx], q, w, mode, point_weight,
@@ -282,7 +288,8 @@ def icp(
                                   fixed_z=pinned)
     if not converged and evaluate_final:
         residual, *_ = _pairs(transform, src, tgt, s_tree, t_tree, trim, target_to_source,
-                              source_to_target, normals, cam, reverse_points, surfel_radius)
+                              source_to_target, normals, cam, reverse_points, surfel_radius,
+                              assemble=False)
         if residual < best_residual:
             best_residual, best_transform = residual, transform
     chamfer = best_residual if trim >= 1.0 else _full_cost(
@@ -421,8 +428,9 @@ def surfel_distances(points: np.ndarray, samples: np.ndarray, normals: np.ndarra
 
 
 def _pairs(transform, src, tgt, s_tree, t_tree, trim, w_ts, w_st, normals, cam,
-           reverse_points=None, surfel_radius=None):
-    """Trimmed pairs both ways: (residual, source pts, target pts, weights, source indices)."""
+           reverse_points=None, surfel_radius=None, assemble=True):
+    """Trimmed pairs both ways: (residual, source pts, target pts, weights, source indices);
+    with ``assemble=False`` the residual alone (the other four None)."""
     rot, trans = transform[:3, :3], transform[:3, 3]
     tgt_in_src = (tgt - trans) @ rot
     p_idx, q_parts, w_parts = [], [], []
@@ -436,9 +444,10 @@ def _pairs(transform, src, tgt, s_tree, t_tree, trim, w_ts, w_st, normals, cam,
             idx, dist, q = idx[keep], dist[keep], tgt[keep]
         else:
             q = tgt
-        p_idx.append(idx)
-        q_parts.append(q)
-        w_parts.append(np.full(len(idx), w_ts / max(len(idx), 1)))
+        if assemble:
+            p_idx.append(idx)
+            q_parts.append(q)
+            w_parts.append(np.full(len(idx), w_ts / max(len(idx), 1)))
         residual += w_ts * float(dist.mean())
     if w_st > 0:
         vis = _reverse_subset(transform, src, normals, cam, reverse_points)
@@ -447,12 +456,15 @@ def _pairs(transform, src, tgt, s_tree, t_tree, trim, w_ts, w_st, normals, cam,
             if trim < 1.0:
                 keep = _trimmed(dist, trim)
                 vis, idx, dist = vis[keep], idx[keep], dist[keep]
-            p_idx.append(vis)
-            q_parts.append(t_tree.data[idx])
-            w_parts.append(np.full(len(vis), w_st / max(len(vis), 1)))
+            if assemble:
+                p_idx.append(vis)
+                q_parts.append(t_tree.data[idx])
+                w_parts.append(np.full(len(vis), w_st / max(len(vis), 1)))
             residual += w_st * float(dist.mean())
         else:
             residual += w_st * 1e3
+    if not assemble:
+        return residual / (w_ts + w_st), None, None, None, None
     idx_all = np.concatenate(p_idx)
     return (residual / (w_ts + w_st), src[idx_all], np.concatenate(q_parts),
             np.concatenate(w_parts), idx_all)
