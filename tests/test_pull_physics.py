@@ -289,3 +289,18 @@ def test_the_pull_yaw_is_the_smallest_that_keeps_the_hand_in_the_workspace(env):
 
     assert closest_hand(yaw) >= cfg.hand_min_radius
     assert closest_hand(yaw - np.radians(1.0)) < cfg.hand_min_radius
+
+
+def test_a_tool_moved_without_time_passing_is_no_longer_held():
+    """The per-state memo of contact queries is keyed on the state, not on the sim time alone:
+    the tool moved out of the hand with mj_forward at the same time is seen as not held."""
+    import mujoco
+
+    env = ToolPullEnv(start="tool_in_hand")
+    env.reset(seed=0)
+    assert env.tool_held()
+    time = env.data.time
+    env.data.qpos[env._tool_qadr + 1] += 0.4  # 40 cm sideways, out of the fingers
+    mujoco.mj_forward(env.model, env.data)
+    assert env.data.time == time and not env.tool_held()
+    env.close()

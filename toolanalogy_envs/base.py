@@ -221,7 +221,7 @@ class ToolEnv(gym.Env, EzPickle):
         self._qvel_view = self.data.qvel
         self._badqacc = self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC]
         self._memo: dict[str, Any] = {}
-        self._memo_time = -1.0
+        self._memo_time: tuple | None = None
         self._cache_ids()
         mujoco.mj_forward(self.model, self.data)
 
@@ -343,7 +343,7 @@ class ToolEnv(gym.Env, EzPickle):
             self._use_tool(self.tool_source.sample(self.np_random))
         mujoco.mj_resetData(self.model, self.data)
         self._unstable = False
-        self._memo_time = -1.0
+        self._memo_time = None
         self._reset_robot()
         self._reset_task()
         mujoco.mj_forward(self.model, self.data)
@@ -467,12 +467,15 @@ class ToolEnv(gym.Env, EzPickle):
         return bool(qvel.max() < _MAX_QVEL and qvel.min() > -_MAX_QVEL)  # NaN compares False
 
     def memo(self, key: str, compute):
-        """``compute()``, cached until the simulation state changes (keyed on sim time).
+        """``compute()``, cached until the simulation state changes.
 
         Tasks use it for queries that observation, evaluation and reward all need in one step
-        (contact analysis, for example), so each runs once per state.
+        (contact analysis, for example), so each runs once per state. The state is the sim
+        time, the contact count and the positions: a body moved with ``mj_forward`` while
+        time stands still (a skill placing the tool, a user's reset) is a new state.
         """
-        now = self.data.time
+        d = self.data
+        now = (d.time, d.ncon, d.qpos.tobytes())
         if self._memo_time != now:
             self._memo_time = now
             self._memo.clear()
