@@ -190,13 +190,14 @@ def test_a_platforms_mass_is_its_materials_density_times_its_volume(tools):
 
 
 # ----------------------------------------------------------------------------- the tables
+@pytest.mark.parametrize("split", ["heldout", "validation"])
 @pytest.mark.parametrize("task", TASKS)
-def test_the_committed_tables_cover_every_object_with_ten_simulated_seeds(task):
-    path = DOCS / f"heldout_{task}.json"
+def test_the_committed_tables_cover_every_object_with_ten_simulated_seeds(task, split):
+    path = DOCS / f"{split}_{task}.json"
     if not path.exists():
-        pytest.skip(f"{path.name} not generated yet (toolanalogy gt --set heldout)")
+        pytest.skip(f"{path.name} not generated yet (toolanalogy gt --set {split})")
     table = json.loads(path.read_text())
-    assert sorted(table) == te.tool_names(task=task, role="heldout")
+    assert sorted(table) == te.tool_names(task=task, role=split)
     for name, entry in table.items():
         assert entry["n"] == 10 and entry["seeds"] == list(range(10)), name
         assert entry["label"] == ("suitable" if entry["n_success"] >= 5 else "unsuitable")

@@ -395,8 +395,8 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
                    "200; 0: none, and then the working-range rule stays the default)")
     p.add_argument("--space-budget", type=int, default=None, metavar="N",
                    help="rollouts of a space-filling (Sobol) design of joint edits over every "
-                   "edited feature, before active sampling (default 128 for pull, 1024 for "
-                   "scoop, 256 for reach; 0: none)")
+                   "edited feature, before active sampling (default 128 for pull, 256 for "
+                   "scoop and reach; 0: none)")
     p.add_argument("--learner", default="logistic-spline",
                    choices=("logistic-spline", "random-forest", "boosted-trees"),
                    help="the success model's learner (default logistic-spline; random-forest "
@@ -507,7 +507,7 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
                    "model's interaction table, not the working ranges; train's default is 48)")
     p.add_argument("--space-budget", type=int, default=None, metavar="N",
                    help="rollouts of the training's space-filling design (default train's: 128 "
-                   "for pull, 1024 for scoop, 256 for reach; --quick 20)")
+                   "for pull, 256 for scoop and reach; --quick 20)")
     p.add_argument("--active-budget", type=int, default=None, metavar="N",
                    help="rollouts of the training's active sampling (default 200; --quick 20)")
     p.add_argument("--methods", default=None,

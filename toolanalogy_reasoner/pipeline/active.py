@@ -50,7 +50,7 @@ DEFAULT_ACTIVE_BUDGET = 200  # rollouts of joint edits near the boundary
 DEFAULT_SPACE_BUDGET = 256  # space-filling rollouts (a power of 2: a balanced Sobol set)
 #: Tasks whose space-filling design differs from :data:`DEFAULT_SPACE_BUDGET` (see
 #: :func:`default_space_budget`).
-_TASK_SPACE_BUDGET = {"pull": 128, "scoop": 1024}
+_TASK_SPACE_BUDGET = {"pull": 128}
 MIN_SPACING = 0.25  # [slider units] closest two picks of one batch may be
 _BATCH = 20  # picks per batch (one rollout each)
 _POOL = 2000  # uniform slider draws scored per batch
@@ -139,18 +139,19 @@ def _committee(model: SuccessModel, rng: np.random.Generator) -> list[SuccessMod
 
 
 def default_space_budget(task: str) -> int:
-    """The space-filling design's rollouts for ``task``: 128 for pull, 1024 for scoop, 256
-    otherwise.
+    """The space-filling design's rollouts for ``task``: 128 for pull, 256 otherwise.
 
-    Chosen on 300 development draws of the ablation's generator (seed 7001; never the
-    library, the held-out set or the benchmark's draw), judged from their exact feature values
-    with 200 active samples: pull's success model is right on 87.0 % of their rollouts with
-    128 design points or 256 (64: 84.7 %), so pull trains on 128 fewer rollouts (458 instead of
-    586); scoop's rises with the design, 80.7 % with 256 points, 83.7 % with 512 and 85.0 %
-    with 1024, so scoop takes 1024 (about 6.5 min more training on 2 workers than 256;
-    docs/discovery.md, "What limits the success model"). A smaller design's points are the
-    first points of a larger one (one Sobol sequence), so a store filled with either reuses
-    them.
+    Pull's was chosen on 300 development draws of the ablation's generator (seed 7001; never
+    the library, the held-out set or the benchmark's draw), judged from their exact feature
+    values with 200 active samples: its success model is right on 87.0 % of their rollouts
+    with 128 design points or 256 (64: 84.7 %), so pull trains on 128 fewer rollouts (458
+    instead of 586). Scoop's was chosen on the validation split of the held-out grammar
+    (30 objects, 10 seeds each, realistic sensing; ``--set validation``): with 256 points Ours'
+    top-n accuracy there is 75.9 % and its verdicts are right on 61.7 % of object-seeds,
+    against 70.6 % and 51.3 % with 1024 points, which the generator's draws had preferred
+    (85.0 against 80.7 % with exact values; docs/discovery.md, "What limits the success
+    model"). A smaller design's points are the first points of a larger one (one Sobol
+    sequence), so a store filled with either reuses them.
     """
     return _TASK_SPACE_BUDGET.get(task, DEFAULT_SPACE_BUDGET)
 
