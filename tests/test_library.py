@@ -221,7 +221,9 @@ def test_building_the_library_never_decomposes_a_mesh(tmp_path, monkeypatch):
         tool = entry.builder()  # a fresh build, not the registry's cached Tool
         assert tool.collision_shapes()
         tool.inertia()
-    assert not any(tmp_path.rglob("*.npz"))  # nothing had to be cached
+    # No decomposition had to be cached (only what a build derives from exact primitives:
+    # their mass properties, collision.cached_arrays).
+    assert not [p for p in tmp_path.rglob("*.npz") if not p.name.startswith("inertia-")]
 
 
 @pytest.mark.parametrize("name", ALL_OBJECTS)
