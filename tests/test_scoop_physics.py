@@ -235,7 +235,7 @@ def test_the_cached_evaluation_equals_a_fresh_one_at_every_step():
         env.step(rng.uniform(-1.0, 1.0, 7) * (1.0, 1.0, 1.0, 0.2, 0.2, 0.2, 1.0))
         cached = env.evaluate()
         changed += env._pile_cache is not before
-        env._pile_cache = env._eval_cache = None
+        env._pile_cache, env._memo_time = None, None
         assert _same_evaluation(cached, env.evaluate()), t
     assert changed >= 3  # the cache was refilled when the pile moved, not only at the start
     env.close()
@@ -256,7 +256,7 @@ def test_a_state_set_without_time_passing_is_evaluated_anew():
     moved = env.evaluate()
     shift = moved["mean_candy_offset"] - first["mean_candy_offset"]
     np.testing.assert_allclose(shift, (0.05 / env.layout.candy_count, 0.0, 0.0), atol=1e-9)
-    env._pile_cache = env._eval_cache = None
+    env._pile_cache, env._memo_time = None, None
     assert _same_evaluation(moved, env.evaluate())
     env.close()
 

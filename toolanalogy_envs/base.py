@@ -470,12 +470,13 @@ class ToolEnv(gym.Env, EzPickle):
         """``compute()``, cached until the simulation state changes.
 
         Tasks use it for queries that observation, evaluation and reward all need in one step
-        (contact analysis, for example), so each runs once per state. The state is the sim
-        time, the contact count and the positions: a body moved with ``mj_forward`` while
-        time stands still (a skill placing the tool, a user's reset) is a new state.
+        (contact analysis, scoop's success test), so each runs once per state. The state is
+        the sim time, the contact count, the positions and the velocities: a body moved with
+        ``mj_forward`` while time stands still (a skill placing the tool, a user's reset) is a
+        new state. The values are shared: read them, do not change them.
         """
         d = self.data
-        now = (d.time, d.ncon, d.qpos.tobytes())
+        now = (d.time, d.ncon, d.qpos.tobytes(), d.qvel.tobytes())
         if self._memo_time != now:
             self._memo_time = now
             self._memo.clear()

@@ -27,6 +27,7 @@ import os
 import pathlib
 import tempfile
 from collections.abc import Callable, Mapping
+from typing import TypeVar
 
 import numpy as np
 import trimesh
@@ -45,6 +46,7 @@ __all__ = [
     "mesh_digest",
 ]
 
+_T = TypeVar("_T")
 _CACHE_FORMAT = "hulls-v3"  # bump when what is stored, or how it is computed, changes
 
 
@@ -180,23 +182,20 @@ def convex_hulls(
     """
     if len(mesh.faces) == 0:
         raise ToolError("cannot decompose an empty mesh; give a mesh with faces")
-    path = cache_dir() / f"{cache_key(mesh, settings)}.npz"
-    if path.exists():
-        try:
-            with np.load(path) as data:
-                return [data[f"h{i}"] for i in range(int(data["n"]))]
-        except (OSError, ValueError, KeyError):
-            path.unlink(missing_ok=True)  # a corrupt entry is rebuilt below
-    source = collision_input(mesh, settings.max_faces)
-    if not source.is_watertight:
-        # A scan's holes patched, it is decomposed as the solid it is; else CoACD remeshes it.
-        source = close_holes(source) or source
-    if _is_convex(source, settings.convex_tolerance):
-        hulls = [_decimate(mesh.vertices, settings.max_hull_vertices)]
-    else:
-        hulls = _run_coacd(source, settings)
-    _atomic_save(path, hulls)
-    return hulls
+    def decompose() -> dict[str, np.ndarray]:
+        source = collision_input(mesh, settings.max_faces)
+        if not source.is_watertight:
+            # A scan's holes patched, it is decomposed as the solid it is; else CoACD
+            # remeshes it.
+            source = close_holes(source) or source
+        if _is_convex(source, settings.convex_tolerance):
+            hulls = [_decimate(mesh.vertices, settings.max_hull_vertices)]
+        else:
+            hulls = _run_coacd(source, settings)
+        return {"n": np.asarray(len(hulls)), **{f"h{i}": h for i, h in enumerate(hulls)}}
+
+    return _cached_npz(cache_dir() / f"{cache_key(mesh, settings)}.npz", decompose,
+                       lambda data: [data[f"h{i}"] for i in range(int(data["n"]))])
 
 
 def _run_coacd(mesh: trimesh.Trimesh, settings: DecompositionSettings) -> list[np.ndarray]:
@@ -226,10 +225,6 @@ def _run_coacd(mesh: trimesh.Trimesh, settings: DecompositionSettings) -> list[n
             "convex decomposition produced no usable hull; check that the mesh has volume"
         )
     return hulls
-
-
-def _atomic_save(path: pathlib.Path, hulls: list[np.ndarray]) -> None:
-    _atomic_savez(path, {"n": np.asarray(len(hulls)), **{f"h{i}": h for i, h in enumerate(hulls)}})
 
 
 def _atomic_savez(path: pathlib.Path, arrays: Mapping[str, np.ndarray]) -> None:
@@ -271,13 +266,23 @@ def cached_arrays(kind: str, key: str,
     Returns:
         ``{name: array}``, the stored values exactly as computed.
     """
-    path = cache_dir() / f"{kind}-{key}.npz"
+    return _cached_npz(cache_dir() / f"{kind}-{key}.npz",
+                       lambda: {name: np.asarray(value) for name, value in compute().items()},
+                       lambda data: {name: data[name] for name in data})
+
+
+def _cached_npz(path: pathlib.Path, make: Callable[[], Mapping[str, np.ndarray]],
+                read: Callable[[Mapping[str, np.ndarray]], _T]) -> _T:
+    """``read`` of the arrays stored at ``path``, or of ``make()``'s, stored there first.
+
+    An entry that does not load or lacks what ``read`` asks for is made again.
+    """
     if path.exists():
         try:
             with np.load(path) as data:
-                return {name: data[name] for name in data.files}
+                return read(data)
         except (OSError, ValueError, KeyError):
-            path.unlink(missing_ok=True)  # a corrupt entry is recomputed below
-    arrays = {name: np.asarray(value) for name, value in compute().items()}
+            path.unlink(missing_ok=True)  # a corrupt entry is made again below
+    arrays = make()
     _atomic_savez(path, arrays)
-    return arrays
+    return read(arrays)

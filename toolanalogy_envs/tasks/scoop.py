@@ -347,8 +347,6 @@ class ToolScoopEnv(PandaToolEnv):
         self._is_finger_geom = np.zeros(m.ngeom, dtype=bool)
         self._is_finger_geom[self.finger_geom_ids] = True
         self._bowl_pos = self._bowl_nominal.copy()
-        self._episode = 0
-        self._eval_cache: tuple[tuple, dict[str, Any]] | None = None
         self._pile_cache: tuple[bytes, np.ndarray, tuple] | None = None
         # Rolling resistance: real candies are not perfect spheres and stop rolling; ideal
         # spheres oscillate in a bowl for seconds and keep the pile awake. Damping on the
@@ -374,8 +372,6 @@ class ToolScoopEnv(PandaToolEnv):
         mujoco.mj_resetData(self.model, self.data)
         self._reset_robot()
         self._bowl_pos = bowl
-        self._episode += 1
-        self._eval_cache = None
         self._pile_cache = None  # the bowl moved: the same positions mean another pile
         self.place_tool(tool_xy, float(yaw), 0.0, anchor=self.near_end_anchor(float(yaw)))
 
@@ -442,18 +438,9 @@ class ToolScoopEnv(PandaToolEnv):
         return dict(self._current_evaluation())
 
     def _current_evaluation(self) -> dict[str, Any]:
-        """The evaluation of this state, cached (read it, do not keep or change it): step()
-        and the observation both ask for it.
-
-        Keyed on the state it is computed from (positions, velocities, the contact count), not
-        on the sim time alone: a skill or a user may move bodies and call ``mj_forward``
-        without time passing, and must then get the new state's evaluation.
-        """
-        d = self.data
-        key = (self._episode, float(d.time), int(d.ncon), d.qpos.tobytes(), d.qvel.tobytes())
-        if self._eval_cache is None or self._eval_cache[0] != key:
-            self._eval_cache = (key, self._compute_evaluation())
-        return self._eval_cache[1]
+        """The evaluation of this state, kept for the state by :meth:`memo` (read it, do not
+        keep or change it): step() and the observation both ask for it."""
+        return self.memo("evaluation", self._compute_evaluation)
 
     def _compute_evaluation(self) -> dict[str, Any]:
         lay = self.layout
